@@ -8,10 +8,16 @@ solves, and measures peak memory and the accuracy of the states.
 
 Baseline, in the same run and on the very matrix tcallus assembles: scipy
 ``splu`` (SuperLU, default options: COLAMD, partial pivoting) factorised once
-and reused for the 10 steps. tcallus's ``direct`` solver is itself SuperLU
-(with its own nested-dissection ordering and no pivoting), so a ratio near 1
-is expected: it measures ordering and pivoting choices, not a faster library.
-A second scipy variant, ``splu`` in symmetric mode (minimum degree on
+and reused for the 10 steps: the honest baseline of a direct solve.
+
+Solvers (``--solvers``): ``direct`` (the default: multifrontal signed
+Cholesky on the grid's nested-dissection tree, :mod:`tcallus.poro.multifrontal`,
+subtrees on the runtime's threads), ``direct-superlu`` (SuperLU in the same
+order, unpivoted), ``mg-gmres`` (GMRES + geometric multigrid, Taichi
+kernels), ``auto``, ``pypardiso`` (MKL PARDISO, the strongest direct peer on
+PyPI; "not installed" unless ``pip install pypardiso``), ``taichi-ldlt``,
+``jacobi-cg`` (the plain Jacobi-PCG the design names; skipped where it
+would exceed ``--max-seconds``). A second scipy variant, ``splu`` in symmetric mode (minimum degree on
 A + A^T, no pivoting, which suits the quasi-definite step matrix), is listed
 too. The reference of the ``err ref`` column is the scipy state improved by
 iterative refinement with the same factor (untimed).
@@ -22,8 +28,8 @@ shared/notes/taichi-performance.md). It asserts nothing.
 
 Usage::
 
-    python bench/solver.py --levels 0 1 2 --solvers direct jacobi-cg taichi-ldlt \
-        --max-seconds 300 --json out/bench_solver.json
+    python bench/solver.py --levels 0 1 2 3 --max-seconds 600 --json out/bench_solver.json
+    python bench/solver.py --levels 2 --solvers direct mg-gmres --threads 1
 """
 import os
 
@@ -53,7 +59,7 @@ import scipy.sparse.linalg as spla  # noqa: E402
 from bench.memory import rss_mb as _rss_mb, hwm_mb as _hwm_mb, available_mb as _available_mb  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff  # noqa: E402,F401
 
-DEFAULT_SOLVERS = ("direct", "jacobi-cg", "taichi-ldlt")
+DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pypardiso", "taichi-ldlt", "jacobi-cg")
 #: assumed growth of a case's time per refinement level (4x unknowns) when
 #: fewer than two earlier levels were measured
 DEFAULT_GROWTH = 8.0
@@ -130,10 +136,48 @@ class PeakMemory:
 
 
 # -------------------------------------------------------------------- solvers
-def make(name: str):
-    """A fresh solver by name (taichi-ldlt directly if make_solver does not know it)."""
-    from tcallus.poro.solvers import make_solver
+class PardisoPeer:
+    """Intel MKL PARDISO through pypardiso (``pip install pypardiso``), the
+    strongest direct solver on PyPI, as a step solver: real symmetric
+    indefinite (mtype -2, upper triangle), factorised once per day; solves call
+    PARDISO's phase 33 directly (pypardiso's ``solve`` re-hashes the matrix on
+    every call, ~0.2 s at L2). MKL threads: MKL's default (all cores)."""
 
+    name = "pypardiso"
+
+    def __new__(cls):
+        import pypardiso  # noqa: F401  (ImportError -> "not installed")
+
+        from tcallus.poro.solvers import StepSolver
+
+        class _Pardiso(StepSolver):
+            name = "pypardiso"
+
+            def _setup(self, system, dt):
+                import scipy.sparse as sp
+                from pypardiso import PyPardisoSolver
+
+                self._A = system.matrix(dt)
+                self._Au = sp.triu(self._A, format="csr")
+                self._ps = PyPardisoSolver(mtype=-2)
+                self._ps.factorize(self._Au)
+
+            def _solve(self, rhs, x0):
+                self._ps.set_phase(33)
+                return self._ps._call_pardiso(self._Au, np.ascontiguousarray(rhs)), 0
+
+        return _Pardiso()
+
+
+def make(name: str):
+    """A fresh solver by name: tcallus's (make_solver), ``direct-superlu`` (the
+    direct solver's SuperLU method), ``pypardiso`` (peer), ``taichi-ldlt``."""
+    from tcallus.poro.solvers import DirectSolver, make_solver
+
+    if name == "direct-superlu":
+        return DirectSolver(method="superlu")
+    if name == "pypardiso":
+        return PardisoPeer()
     try:
         return make_solver(name)
     except ValueError:
@@ -245,6 +289,10 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
             row["status"] = "skipped (budget)"
             row["note"] = (f"aborted after {time.perf_counter() - t0:.0f} s > --max-seconds "
                            f"{budget:g}, {solver.stats['solves']}/{RAMP_STEPS} steps done")
+        except ImportError as exc:
+            t1 = locals().get("t1", time.perf_counter())
+            row["status"] = "not installed"
+            row["note"] = f"{exc} (pip install pypardiso to include this peer)"
         except (SolverError, MemoryError, RuntimeError) as exc:
             t1 = locals().get("t1", time.perf_counter())
             row["status"] = "failed"
@@ -255,6 +303,8 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
     row.update(assembly_s=assembly, solver_setup_s=st["setup_s"],
                setup_s=assembly + st["setup_s"], solve_s=(t2 - t1) - st["setup_s"],
                total_s=t2 - t0, rss_mb=mem.rss_mb, py_mb=mem.py_mb)
+    if getattr(solver, "factor_bytes", 0):
+        row["factor_mb"] = solver.factor_bytes / 2 ** 20
     if hasattr(solver, "timings") and solver.timings:
         row["ldlt"] = {k: (float(v) if isinstance(v, (float, np.floating)) else int(v))
                        for k, v in solver.timings.items()}
@@ -329,8 +379,9 @@ COLS = [
     ("solver", "solver", "{}"), ("setup_s", "setup s", "{:.3f}"),
     ("assembly_s", "(assembly)", "{:.3f}"), ("solve_s", "solve s", "{:.3f}"),
     ("total_s", "total s", "{:.3f}"), ("scipy_s", "scipy s", "{:.3f}"),
-    ("ratio", "scipy/tc", "{:.2f}"), ("its_per_step", "its/step", "{:.0f}"),
-    ("rss_mb", "peak RSS MB", "{:.0f}"), ("py_mb", "py MB", "{:.0f}"),
+    ("ratio", "scipy/tc", "{:.2f}"), ("its_per_step", "its/step", "{:.1f}"),
+    ("rss_mb", "peak RSS MB", "{:.0f}"), ("mem_ratio", "RSS/splu", "{:.2f}"),
+    ("factor_mb", "factor MB", "{:.0f}"), ("py_mb", "py MB", "{:.0f}"),
     ("diff_scipy", "diff scipy", "{:.1e}"), ("err_ref", "err ref", "{:.1e}"),
     ("status", "status", "{}"),
 ]
@@ -457,6 +508,8 @@ def main(argv=None):
                         row["scipy_s"] = base["scipy-splu"]["total_s"]
                         row["ratio"] = row["scipy_s"] / (r["total_s"] - r["assembly_s"])
                         row["diff_scipy"] = rel_diff(states, base["scipy-splu"]["states"], base["n_u"])
+                        if base["scipy-splu"]["rss_mb"] > 0:
+                            row["mem_ratio"] = r["rss_mb"] / base["scipy-splu"]["rss_mb"]
                         row["err_ref"] = rel_diff(states, base["ref"], base["n_u"])
                 hist.append((level, r["total_s"], r["rss_mb"], r["status"]))
                 del states
@@ -472,8 +525,9 @@ def main(argv=None):
     print("\n## Results: setup = assembly + solver setup (factorisation / preconditioner); "
           "solve = the 10 step solves; scipy s = scipy splu (default options) factorised once + "
           "10 solves on tcallus's own matrix; scipy/tc = scipy s / (tcallus solver setup + "
-          "solve), assembly excluded (>1: tcallus faster). tcallus 'direct' is itself SuperLU "
-          "(nested-dissection order, unpivoted), so ~1 is expected. peak RSS = peak resident "
+          "solve), assembly excluded (>1: tcallus faster). 'direct' = the default: multifrontal "
+          "signed Cholesky on the nested-dissection tree; 'direct-superlu' = SuperLU in the same "
+          "order, unpivoted; 'pypardiso' = MKL PARDISO (peer, when installed). peak RSS = peak resident "
           "memory growth of the case, py = tracemalloc peak ('-': off). diff scipy / err ref = "
           "max over the 10 states and the u, p blocks of |x - y|_inf / |y|_inf against scipy "
           "splu / the refined reference. OPENBLAS_NUM_THREADS=1.")

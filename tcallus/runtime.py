@@ -74,3 +74,15 @@ def ensure_init() -> None:
 
 def current_arch() -> str | None:
     return _state["arch"]
+
+
+def cpu_threads() -> int:
+    """CPU threads the solvers may use: the ``threads`` given to :func:`init`,
+    else the cores available to this process."""
+    t = _state["threads"]
+    if t:
+        return int(t)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - non-Linux
+        return max(1, os.cpu_count() or 1)

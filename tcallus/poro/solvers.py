@@ -2,9 +2,10 @@
 
 ``make_solver(name)`` returns a :class:`StepSolver`; names:
 
-* ``direct``: sparse LU (SuperLU via scipy) of the full symmetric indefinite
-  step matrix, factorised once per (materials, dt) and reused for every
-  ramp step of the day.
+* ``direct``: sparse direct factorisation of the full symmetric quasi-definite
+  step matrix (multifrontal signed Cholesky on the nested-dissection tree;
+  SuperLU as option and fallback), factorised once per (materials, dt) and
+  reused for every ramp step of the day.
 * ``taichi-ldlt``: Taichi's sparse LDL^T (Eigen SimplicialLDLT) of the same
   matrix, with iterative refinement (:mod:`tcallus.poro.taichi_direct`).
 * ``mg-gmres``: restarted GMRES with a block upper-triangular preconditioner,
@@ -82,47 +83,106 @@ class StepSolver(ABC):
 
 
 class DirectSolver(StepSolver):
-    """Sparse LU (SuperLU) of the step matrix, factorised once per (materials, dt).
+    """Sparse direct solve of the step matrix, factorised once per (materials, dt)
+    and reused for every ramp step of the day.
 
-    Default ``ordering="nested-dissection"``: a geometric nested-dissection
-    permutation of the grid, computed once per system, and factorisation in
-    that order without pivoting (the matrix is symmetric quasi-definite);
-    ~3x faster and half the fill of SuperLU's own COLAMD + partial pivoting.
-    Every solve checks its residual; above ``check_rtol`` the solver falls
-    back to ``ordering="colamd"`` with partial pivoting, re-factorises and
-    solves again (logged).
+    ``method="multifrontal"`` (default): signed-Cholesky ``A = L J L^T`` with
+    dense fronts on the grid's nested-dissection tree
+    (:mod:`tcallus.poro.multifrontal`): no pivoting (the matrix is symmetric
+    quasi-definite), one triangle stored, dense work in BLAS-3, independent
+    subtrees on ``threads`` threads (default: :func:`tcallus.runtime.cpu_threads`).
+    ``method="superlu"``: SuperLU (scipy) in the same nested-dissection order
+    without pivoting; stores L and U.
+
+    Every solve checks its residual and refines iteratively; above
+    ``check_rtol`` after refinement, or when a front is not definite, the
+    solver falls back to ``ordering="colamd"``: SuperLU with COLAMD and
+    partial pivoting (logged).
     """
 
     name = "direct"
     ORDERINGS = ("nested-dissection", "colamd")
+    METHODS = ("multifrontal", "superlu")
 
-    def __init__(self, ordering: str = "nested-dissection", check_rtol: float = 1e-8):
+    def __init__(self, ordering: str = "nested-dissection", check_rtol: float = 1e-8,
+                 method: str = "multifrontal", threads: int | None = None):
         super().__init__()
         if ordering not in self.ORDERINGS:
             raise ValueError(f"ordering={ordering!r}; allowed: {', '.join(self.ORDERINGS)}")
+        if method not in self.METHODS:
+            raise ValueError(f"method={method!r}; allowed: {', '.join(self.METHODS)}")
+        if threads is not None and int(threads) < 1:
+            raise ValueError(f"threads={threads} must be >= 1")
         self.ordering = ordering
+        self.method = method
+        self.threads = None if threads is None else int(threads)
         self.check_rtol = check_rtol
         self._perm_key = None
+        self._symbolic = None
+        self._symbolic_key = None
+        self._mf = None
+        self._lu = None
+        self._perm = None
+
+    @property
+    def active_method(self) -> str | None:
+        """What factorised the current matrix: ``multifrontal``, ``superlu`` (nested
+        dissection, unpivoted) or ``colamd`` (SuperLU, partial pivoting)."""
+        if self._mf is not None:
+            return "multifrontal"
+        if self._lu is not None:
+            return "superlu" if self._perm is not None else "colamd"
+        return None
+
+    @property
+    def factor_bytes(self) -> int:
+        """Memory held by the current factor (bytes; SuperLU: values + indices of L and U)."""
+        if self._mf is not None:
+            return self._mf.nbytes
+        if self._lu is not None:
+            return int(12 * (self._lu.nnz))
+        return 0
 
     def _setup(self, system, dt):
-        from .ordering import dof_nested_dissection
-
         self._A = system.matrix(dt)
         self._dt = dt
+        self._mf = self._lu = None
         if self.ordering == "nested-dissection":
-            if self._perm_key != id(system):
-                self._perm = dof_nested_dissection(system.grid, system.dofs)
-                self._perm_key = id(system)
-            Ap = self._A[self._perm][:, self._perm].tocsc()
             try:
-                self._lu = spla.splu(Ap, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                     options=dict(SymmetricMode=True))
+                if self.method == "multifrontal":
+                    self._factor_multifrontal(system)
+                else:
+                    self._factor_superlu_nd(system)
                 return
-            except RuntimeError as exc:
-                log.warning("direct: ordered factorisation failed (%s); falling back to COLAMD", exc)
+            except (RuntimeError, ValueError) as exc:
+                log.warning("direct: %s factorisation failed (%s); falling back to SuperLU with "
+                            "COLAMD and partial pivoting", self.method, exc)
         self._factor_colamd()
 
+    def _factor_multifrontal(self, system):
+        from ..runtime import cpu_threads
+        from .multifrontal import MultifrontalFactor, Symbolic
+
+        if (self._symbolic is None or self._symbolic_key != id(system)
+                or not self._symbolic.matches(self._A)):
+            self._symbolic = Symbolic(system.grid, system.dofs, self._A)
+            self._symbolic_key = id(system)
+        self._perm = None
+        self._mf = MultifrontalFactor(self._symbolic, self._A,
+                                      threads=self.threads or cpu_threads())
+
+    def _factor_superlu_nd(self, system):
+        from .ordering import dof_nested_dissection
+
+        if self._perm_key != id(system) or self._perm is None:
+            self._perm = dof_nested_dissection(system.grid, system.dofs)
+            self._perm_key = id(system)
+        Ap = self._A[self._perm][:, self._perm].tocsc()
+        self._lu = spla.splu(Ap, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                             options=dict(SymmetricMode=True))
+
     def _factor_colamd(self):
+        self._mf = None
         self._perm = None
         self._perm_key = None
         try:
@@ -132,6 +192,8 @@ class DirectSolver(StepSolver):
                               "check boundary conditions and materials") from exc
 
     def _apply(self, rhs):
+        if self._mf is not None:
+            return self._mf.solve(rhs)
         if self._perm is None:
             return self._lu.solve(rhs)
         x = np.empty_like(rhs)
@@ -149,7 +211,7 @@ class DirectSolver(StepSolver):
                 break
             x = x + self._apply(rhs - self._A @ x)
             res = np.linalg.norm(self._A @ x - rhs) / bn
-        if not res <= self.check_rtol and self._perm is not None:
+        if not res <= self.check_rtol and self.ordering != "colamd":
             log.warning("direct: residual %.2e after the unpivoted factorisation; "
                         "re-factorising with COLAMD and partial pivoting", res)
             self.ordering = "colamd"
@@ -299,7 +361,7 @@ class SchurJacobiCG(StepSolver):
 def make_solver(name: str, **options) -> StepSolver:
     """Solver by name (see module docstring)."""
     if name == "direct":
-        return DirectSolver()
+        return DirectSolver(**options)
     if name == "jacobi-cg":
         return SchurJacobiCG(**options)
     if name == "taichi-ldlt":

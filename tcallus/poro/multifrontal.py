@@ -1,0 +1,374 @@
+"""Multifrontal signed-Cholesky factorisation of the step matrix on the grid's
+nested-dissection tree.
+
+The step matrix of a backward-Euler step::
+
+    A = [ K      -Q ]      K symmetric positive definite (displacements)
+        [ -Q^T   -C ]      C symmetric positive definite (pressures, thanks to
+                           the stabilisation term)
+
+is symmetric quasi-definite, so every symmetric permutation of it has a
+factorisation ``A = L J L^T`` with J = +1 on the displacement and -1 on the
+pressure unknowns and no pivoting (Vanderbei 1995). This module computes it
+with dense frontal matrices on the geometric nested-dissection tree of the
+structured node grid (George 1973; Duff & Reid 1983):
+
+* symbolic phase (once per grid and boundary conditions): the tree of node
+  boxes and separator lines, each tree node a *front* that eliminates its own
+  unknowns; its boundary (the unknowns of enclosing separators it couples to),
+  the positions of the matrix entries it assembles, and where its update
+  matrix goes in its parent;
+* numeric phase (once per day: materials and dt): in postorder, each front
+  assembles its entries of A and its children's update matrices into a dense
+  matrix F, eliminates its own unknowns (displacements first: Cholesky of the
+  displacement block; then Cholesky of minus the pressure Schur complement:
+  a *signed* Cholesky, LAPACK through numpy/scipy), keeps the factor columns
+  and passes ``F22 - L21 J L21^T`` to its parent;
+* solves: forward and backward substitution front by front.
+
+Why not SuperLU (the ``superlu`` method of :class:`DirectSolver`): SuperLU
+stores L and U of the symmetric matrix and runs its own dense kernels; the
+signed Cholesky stores one triangle and runs its dense work in BLAS-3 (matrix
+products of whole fronts), which multithreaded BLAS speeds up. The top
+fronts (the longest separators) carry most of the flops of a 2-D nested
+dissection, so those get ``threads`` BLAS threads (threadpoolctl), the many
+small fronts one.
+"""
+from __future__ import annotations
+
+import logging
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import blas
+
+from . import _lapack as lp
+
+log = logging.getLogger(__name__)
+
+
+class FactorisationError(RuntimeError):
+    """A front's block was not definite (the matrix is not quasi-definite)."""
+
+
+@dataclass
+class Front:
+    own: np.ndarray        # global unknowns eliminated here: displacements, then pressures
+    n_own_u: int           # how many of ``own`` are displacements
+    bnd: np.ndarray        # global unknowns of enclosing separators it couples to (by position)
+    children: list[int]    # fronts whose update matrices it assembles
+    ptr: np.ndarray        # positions in A.data of the entries it assembles (rows own)
+    flat: np.ndarray       # their flat local index in the Fortran-order front (row + col * nf)
+    mptr: np.ndarray       # entries (own row, bnd col) mirrored into the (bnd, own) block
+    mflat: np.ndarray
+    runs: list[list[tuple[int, int, int]]]  # per child: (child pos, front pos, length) of
+                                            # the contiguous runs of the child's bnd here
+
+    @property
+    def size(self) -> int:
+        return self.own.size + self.bnd.size
+
+
+# ------------------------------------------------------------------- symbolic
+def _box_tree(n_i: int, n_j: int, leaf: int):
+    """Geometric nested dissection of an n_i x n_j node grid as a tree.
+
+    Returns fronts in postorder as (node indices (flat i * n_j + j), child
+    front ids): a box of at most ``leaf`` nodes is a leaf front; a larger box
+    is split by the middle line of nodes across its longer side (the
+    separator front) into two boxes, ordered first.
+    """
+    fronts: list[tuple[np.ndarray, list[int]]] = []
+
+    def build(i0, i1, j0, j1) -> int:
+        if (i1 - i0) * (j1 - j0) <= leaf or (i1 - i0 < 3 and j1 - j0 < 3):
+            ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1), indexing="ij")
+            fronts.append(((ii * n_j + jj).ravel(), []))
+            return len(fronts) - 1
+        if i1 - i0 >= j1 - j0:
+            m = (i0 + i1) // 2
+            kids = [build(i0, m, j0, j1), build(m + 1, i1, j0, j1)]
+            nodes = m * n_j + np.arange(j0, j1)
+        else:
+            m = (j0 + j1) // 2
+            kids = [build(i0, i1, j0, m), build(i0, i1, m + 1, j1)]
+            nodes = np.arange(i0, i1) * n_j + m
+        fronts.append((nodes, [k for k in kids if k >= 0]))
+        return len(fronts) - 1
+
+    build(0, n_i, 0, n_j)
+    return fronts
+
+
+def _runs(m: np.ndarray) -> list[tuple[int, int, int]]:
+    """Contiguous runs of an increasing index map: (source start, target start, length)."""
+    if m.size == 0:
+        return []
+    brk = np.flatnonzero(np.diff(m) != 1) + 1
+    starts = np.concatenate([[0], brk])
+    ends = np.concatenate([brk, [m.size]])
+    return [(int(a), int(m[a]), int(e - a)) for a, e in zip(starts, ends)]
+
+
+def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Positions in a CSR matrix's data of all entries of ``rows``."""
+    starts = indptr[rows]
+    counts = indptr[rows + 1] - starts
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offs = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return offs + np.arange(total)
+
+
+class Symbolic:
+    """The front tree of one (grid, dof map) and one matrix pattern."""
+
+    def __init__(self, grid, dofs, pattern, leaf: int = 32):
+        n_i, n_j = grid.nr + 1, grid.nz + 1
+        n = dofs.n
+        indptr = pattern.indptr.astype(np.int64)
+        indices = pattern.indices.astype(np.int64)
+        self.n = n
+        self.n_u = dofs.n_u
+        self.indptr, self.indices = pattern.indptr.copy(), pattern.indices.copy()
+
+        boxes = _box_tree(n_i, n_j, leaf)
+        # the unknowns of each box's nodes; an unknown of several nodes (the
+        # rigid-platen u_z) goes to the root so that every front touching it
+        # passes it upwards
+        comp = np.stack([dofs.ur, dofs.uz, dofs.p], axis=1)
+        count = np.bincount(comp[comp >= 0], minlength=n)
+        shared = np.flatnonzero(count > 1)
+        raw = []
+        for nodes, _ in boxes:
+            d = comp[nodes].ravel()
+            d = d[d >= 0]
+            if shared.size:
+                d = d[count[d] == 1]
+            raw.append(d)
+        raw[-1] = np.concatenate([raw[-1], shared])
+
+        # drop fronts without unknowns, handing their children to the parent
+        keep_id: dict[int, int] = {}
+        orphans: dict[int, list[int]] = {}
+        fronts_src = []
+        for b, (nodes, kids) in enumerate(boxes):
+            kk = []
+            for k in kids:
+                kk.extend([keep_id[k]] if k in keep_id else orphans[k])
+            if raw[b].size == 0 and b != len(boxes) - 1:
+                orphans[b] = kk
+                continue
+            keep_id[b] = len(fronts_src)
+            fronts_src.append((raw[b], kk))
+
+        # elimination positions: front by front in postorder, u before p
+        pos = np.full(n, -1, dtype=np.int64)
+        nxt = 0
+        owns = []
+        for d, _ in fronts_src:
+            d = np.concatenate([np.sort(d[d < dofs.n_u]), np.sort(d[d >= dofs.n_u])])
+            pos[d] = np.arange(nxt, nxt + d.size)
+            nxt += d.size
+            owns.append(d)
+        if nxt != n or np.any(pos < 0):
+            raise RuntimeError("multifrontal: the tree missed unknowns")  # pragma: no cover
+        self.pos = pos
+
+        loc = np.full(n, -1, dtype=np.int64)
+        self.fronts: list[Front] = []
+        for f, (own, kids) in enumerate(zip(owns, (k for _, k in fronts_src))):
+            last = pos[own].max()
+            p = _row_positions(indptr, own)
+            cand = [indices[p]] + [self.fronts[c].bnd for c in kids]
+            cand = np.unique(np.concatenate(cand))
+            cand = cand[pos[cand] > last]
+            bnd = cand[np.argsort(pos[cand])]
+            idx = np.concatenate([own, bnd])
+            nf = idx.size
+            loc[idx] = np.arange(nf)
+            rows = np.repeat(np.arange(own.size), np.diff(indptr)[own])
+            cols = loc[indices[p]]
+            ok = cols >= 0  # columns of descendants came in through the updates
+            p, rows, cols = p[ok], rows[ok], cols[ok]
+            mb = cols >= own.size
+            cmap = [loc[self.fronts[c].bnd] for c in kids]
+            for c, m in zip(kids, cmap):
+                if np.any(m < 0):
+                    raise RuntimeError("multifrontal: a child's update escapes its parent")  # pragma: no cover
+            self.fronts.append(Front(
+                own=own, n_own_u=int(np.count_nonzero(own < dofs.n_u)), bnd=bnd,
+                children=list(kids),
+                ptr=p.astype(np.int32), flat=(rows + cols * nf).astype(np.int32),
+                mptr=p[mb].astype(np.int32), mflat=(cols[mb] + rows[mb] * nf).astype(np.int32),
+                runs=[_runs(m) for m in cmap]))
+            loc[idx] = -1
+        if self.fronts[-1].bnd.size:
+            raise RuntimeError("multifrontal: the root front has a boundary")  # pragma: no cover
+        self.sign = np.ones(n)
+        self.sign[dofs.n_u:] = -1.0
+        # first front of each front's subtree (postorder: the subtree is a range)
+        self.first = np.arange(len(self.fronts))
+        for f, fr in enumerate(self.fronts):
+            if fr.children:
+                self.first[f] = min(self.first[c] for c in fr.children)
+        s_ = np.array([f.own.size for f in self.fronts], dtype=float)
+        b_ = np.array([f.bnd.size for f in self.fronts], dtype=float)
+        self.flops = s_ ** 3 / 3 + s_ ** 2 * b_ + s_ * b_ ** 2  # dense elimination work per front
+
+    def matches(self, A) -> bool:
+        return (A.indptr.size == self.indptr.size and A.indices.size == self.indices.size
+                and np.array_equal(A.indptr, self.indptr) and np.array_equal(A.indices, self.indices))
+
+    @property
+    def factor_entries(self) -> int:
+        """Stored factor entries (dense front blocks: own^2 + bnd x own)."""
+        return int(sum(f.own.size ** 2 + f.bnd.size * f.own.size for f in self.fronts))
+
+    @property
+    def max_front(self) -> int:
+        return max(f.size for f in self.fronts)
+
+
+
+# -------------------------------------------------------------------- numeric
+_controller = None
+
+
+def _blas_single_thread():
+    """A context running BLAS single-threaded (threads come from the tree)."""
+    global _controller
+    from threadpoolctl import ThreadpoolController
+
+    if _controller is None:
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")
+
+
+def task_roots(symbolic: Symbolic, n_tasks: int) -> tuple[list[int], list[int]]:
+    """Split the tree into ``n_tasks`` (or more) independent subtrees.
+
+    Returns (subtree roots, top fronts): the top fronts are the ancestors
+    that remain, to eliminate after the subtrees. The costliest subtree is
+    split first.
+    """
+    fronts = symbolic.fronts
+    cost = np.zeros(len(fronts))
+    for f, fr in enumerate(fronts):  # postorder: children first
+        cost[f] = symbolic.flops[f] + sum(cost[c] for c in fr.children)
+    roots, tops = [len(fronts) - 1], []
+    while len(roots) < n_tasks:
+        splittable = [r for r in roots if fronts[r].children]
+        if not splittable:
+            break
+        r = max(splittable, key=lambda f: cost[f])
+        roots.remove(r)
+        tops.append(r)
+        roots.extend(fronts[r].children)
+    roots.sort(key=lambda f: -cost[f])
+    return roots, sorted(tops)
+
+
+class MultifrontalFactor:
+    """``A = L J L^T`` of a quasi-definite matrix with the pattern of ``symbolic``.
+
+    ``threads`` > 1: independent subtrees are eliminated in a thread pool
+    (the dense kernels release the GIL); BLAS itself runs single-threaded.
+    """
+
+    def __init__(self, symbolic: Symbolic, A, threads: int = 1):
+        if not symbolic.matches(A):
+            raise ValueError("multifrontal: the matrix pattern differs from the symbolic analysis")
+        self.symbolic = symbolic
+        self.threads = max(1, int(threads))
+        fronts = symbolic.fronts
+        self.M: list[np.ndarray | None] = [None] * len(fronts)    # own x own, lower = factor
+        self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
+        updates: dict[int, np.ndarray] = {}
+        data = np.ascontiguousarray(A.data, dtype=np.float64)
+        with _blas_single_thread():
+            if self.threads == 1:
+                for f in range(len(fronts)):
+                    self._eliminate(f, data, updates)
+            else:
+                roots, tops = task_roots(symbolic, 2 * self.threads)
+
+                def run(r):
+                    for f in range(symbolic.first[r], r + 1):
+                        self._eliminate(f, data, updates)
+
+                with ThreadPoolExecutor(self.threads) as pool:
+                    for fut in [pool.submit(run, r) for r in roots]:
+                        fut.result()
+                for f in tops:
+                    self._eliminate(f, data, updates)
+        if updates:
+            raise RuntimeError("multifrontal: update matrices left over")  # pragma: no cover
+
+    def _eliminate(self, fid: int, data: np.ndarray, updates: dict) -> None:
+        fr = self.symbolic.fronts[fid]
+        s, nu = fr.own.size, fr.n_own_u
+        npp = s - nu
+        nf = fr.size
+        b = nf - s
+        F = np.zeros((nf, nf), order="F")
+        Fr = F.reshape(-1, order="F")
+        Fr[fr.flat] = data[fr.ptr]
+        Fr[fr.mflat] = data[fr.mptr]
+        for c, runs in zip(fr.children, fr.runs):
+            U = updates.pop(c)
+            for ia, (ca, pa, la) in enumerate(runs):  # lower-triangle blocks only
+                for cb, pb, lb in runs[:ia + 1]:
+                    F[pa:pa + la, pb:pb + lb] += U[ca:ca + la, cb:cb + lb]
+        # signed Cholesky of the own block: displacements, then minus the
+        # pressure Schur complement
+        info = lp.potrf_lower(F, 0, nu)
+        if info == 0 and npp:
+            lp.trsm_right_lower_t(F, 0, nu, (nu, 0), npp)        # X^T = F_pu Lu^-T
+            lp.syrk_lower(F, nu, npp, (nu, 0), nu, 1.0, -1.0)    # X^T X - F_pp
+            info = lp.potrf_lower(F, nu, npp)
+            if info:
+                info += nu
+        if info:
+            raise FactorisationError(
+                f"front {fid} ({s} unknowns): leading minor {info} not definite "
+                "(the matrix is not quasi-definite)")
+        self.M[fid] = np.array(F[:s, :s], order="F")
+        if b:
+            lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
+            lp.syrk_lower(F, s, b, (s, 0), nu, -1.0, 1.0)         # F22 - G_u G_u^T
+            lp.syrk_lower(F, s, b, (s, nu), npp, 1.0, 1.0)        #     + G_p G_p^T
+            L21 = np.array(F[s:, :s], order="F")
+            L21[:, nu:] *= -1.0                                   # L21 = G J
+            self.L21[fid] = L21
+            updates[fid] = F[s:, s:]
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(m.nbytes for m in self.M if m is not None)
+                   + sum(x.nbytes for x in self.L21 if x is not None))
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """x = A^-1 b (forward substitution, J, backward substitution)."""
+        sym = self.symbolic
+        y = np.array(b, dtype=np.float64, copy=True)
+        fronts = sym.fronts
+        M, L21s = self.M, self.L21
+        trsv = blas.dtrsv
+        for fid, fr in enumerate(fronts):
+            yo = trsv(M[fid], y[fr.own], lower=1)
+            y[fr.own] = yo
+            L21 = L21s[fid]
+            if L21 is not None:
+                y[fr.bnd] -= L21 @ yo
+        y *= sym.sign
+        for fid in range(len(fronts) - 1, -1, -1):
+            fr = fronts[fid]
+            zo = y[fr.own]
+            L21 = L21s[fid]
+            if L21 is not None:
+                zo -= L21.T @ y[fr.bnd]
+            y[fr.own] = trsv(M[fid], zo, lower=1, trans=1)
+        return y

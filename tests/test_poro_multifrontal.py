@@ -1,0 +1,217 @@
+"""The multifrontal signed-Cholesky factorisation (tcallus.poro.multifrontal)
+against scipy's SuperLU on the same assembled step matrices."""
+import logging
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from tcallus.healing import geometry as geo
+from tcallus.poro.assembly import ElementMaterials, PoroSystem
+from tcallus.poro.dofs import BoundaryConditions
+from tcallus.poro.multifrontal import (FactorisationError, MultifrontalFactor, Symbolic,
+                                       task_roots)
+from tcallus.poro.solvers import DirectSolver
+
+K_SI = 1e12
+DT = 0.05
+
+
+def callus_system(h=1.0, load_mode="traction", seed=None):
+    """The callus model with cortex / callus / marrow contrast (1 MPa .. 20 GPa),
+    void elements outside the callus; ``seed``: random per-element E and k."""
+    cm = geo.build_callus_model(h=h)
+    g = cm.grid
+    reg = cm.region.ravel()
+    ne = g.n_elements
+    E, nu = np.ones(ne), np.full(ne, 0.17)
+    k, por = np.full(ne, 1e-14 * K_SI), np.full(ne, 0.8)
+    c = reg == geo.CORTEX
+    E[c], nu[c], k[c], por[c] = 20000.0, 0.3, 1e-17 * K_SI, 0.04
+    E[reg == geo.MARROW] = 2.0
+    if seed is not None:
+        rng = np.random.default_rng(seed)
+        s = ~c
+        E[s] *= 10 ** rng.uniform(0, 3, s.sum())
+        k[s] *= 10 ** rng.uniform(-2, 1, s.sum())
+    E[reg == geo.VOID] = 0.0
+    bc = BoundaryConditions(fix_ur=cm.axis_nodes, fix_uz=cm.symmetry_nodes,
+                            drained=cm.drained_nodes, load_mode=load_mode,
+                            load_faces=cm.load_faces, load_nodes=cm.load_nodes)
+    system = PoroSystem(g, bc)
+    system.set_materials(ElementMaterials(E, nu, k, por))
+    return system
+
+
+def refined_splu(A, b):
+    lu = spla.splu(A.tocsc())
+    x = lu.solve(b)
+    for _ in range(3):
+        x = x + lu.solve(b - A @ x)
+    return x
+
+
+@pytest.fixture(scope="module")
+def callus():
+    system = callus_system(h=1.0)
+    A = system.matrix(DT)
+    return system, A, Symbolic(system.grid, system.dofs, A)
+
+
+def rhs_for(A, seed=0):
+    return np.random.default_rng(seed).standard_normal(A.shape[0])
+
+
+def test_symbolic_eliminates_every_unknown_once(callus):
+    system, A, sym = callus
+    own = np.concatenate([f.own for f in sym.fronts])
+    assert np.array_equal(np.sort(own), np.arange(system.n))
+    assert np.array_equal(np.sort(sym.pos), np.arange(system.n))
+    for f, fr in enumerate(sym.fronts):
+        # the boundary is eliminated later than the front, by an ancestor
+        assert np.all(sym.pos[fr.bnd] > sym.pos[fr.own].max())
+        # displacements before pressures within a front
+        assert np.all(fr.own[:fr.n_own_u] < system.dofs.n_u)
+        assert np.all(fr.own[fr.n_own_u:] >= system.dofs.n_u)
+        for c in fr.children:
+            assert c < f and sym.first[f] <= sym.first[c]
+    assert sym.fronts[-1].bnd.size == 0
+
+
+def test_solution_matches_scipy_splu(callus):
+    _, A, sym = callus
+    b = rhs_for(A)
+    x = MultifrontalFactor(sym, A).solve(b)
+    ref = refined_splu(A, b)
+    assert np.linalg.norm(A @ x - b) / np.linalg.norm(b) < 1e-11
+    assert np.abs(x - ref).max() / np.abs(ref).max() < 1e-9
+
+
+def test_factor_reconstructs_the_matrix():
+    """L J L^T == A entry by entry on a small system (dense check)."""
+    system = callus_system(h=3.0, seed=1)
+    A = system.matrix(DT)
+    sym = Symbolic(system.grid, system.dofs, A, leaf=4)
+    F = MultifrontalFactor(sym, A)
+    n = system.n
+    L = np.zeros((n, n))
+    for fid, fr in enumerate(sym.fronts):
+        L[np.ix_(fr.own, fr.own)] = np.tril(F.M[fid])
+        if F.L21[fid] is not None:
+            L[np.ix_(fr.bnd, fr.own)] = F.L21[fid]
+    LJLt = L @ np.diag(sym.sign) @ L.T
+    Ad = A.toarray()
+    assert np.abs(LJLt - Ad).max() < 1e-12 * np.abs(Ad).max()
+
+
+@pytest.mark.parametrize("leaf", [4, 16, 64])
+def test_leaf_size_changes_nothing_but_rounding(callus, leaf):
+    system, A, sym = callus
+    b = rhs_for(A, 2)
+    x0 = MultifrontalFactor(sym, A).solve(b)
+    x = MultifrontalFactor(Symbolic(system.grid, system.dofs, A, leaf=leaf), A).solve(b)
+    assert np.abs(x - x0).max() / np.abs(x0).max() < 1e-10
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_give_bitwise_identical_factors(callus, threads):
+    _, A, sym = callus
+    b = rhs_for(A, 3)
+    x1 = MultifrontalFactor(sym, A, threads=1).solve(b)
+    xt = MultifrontalFactor(sym, A, threads=threads).solve(b)
+    assert np.array_equal(x1, xt)
+
+
+def test_task_roots_are_independent_subtrees(callus):
+    _, _, sym = callus
+    roots, tops = task_roots(sym, 4)
+    assert len(roots) >= 4
+    covered = np.zeros(len(sym.fronts), dtype=int)
+    for r in roots:
+        covered[sym.first[r]:r + 1] += 1
+    covered[tops] += 1
+    assert np.all(covered == 1)  # every front exactly once
+
+
+def test_rigid_platen_unknown_shared_by_many_nodes():
+    system = callus_system(h=1.5, load_mode="rigid", seed=4)
+    assert system.dofs.load_dof >= 0
+    A = system.matrix(DT)
+    sym = Symbolic(system.grid, system.dofs, A)
+    assert system.dofs.load_dof in sym.fronts[-1].own  # eliminated last, at the root
+    b = rhs_for(A, 5)
+    x = MultifrontalFactor(sym, A).solve(b)
+    ref = refined_splu(A, b)
+    assert np.abs(x - ref).max() / np.abs(ref).max() < 1e-9
+
+
+def test_new_materials_reuse_the_symbolic_analysis(callus):
+    system, A, sym = callus
+    other = callus_system(h=1.0, seed=7)
+    A2 = other.matrix(0.5)
+    assert sym.matches(A2)
+    b = rhs_for(A2, 6)
+    x = MultifrontalFactor(sym, A2).solve(b)
+    assert np.linalg.norm(A2 @ x - b) / np.linalg.norm(b) < 1e-11
+
+
+def test_pattern_mismatch_is_refused(callus):
+    _, A, sym = callus
+    B = A.tolil()
+    B[0, A.shape[0] - 1] = B[A.shape[0] - 1, 0] = 1e-3
+    with pytest.raises(ValueError, match="pattern"):
+        MultifrontalFactor(sym, B.tocsr())
+
+
+def test_not_quasi_definite_raises_and_direct_falls_back(callus, caplog):
+    system, A, sym = callus
+    n_u = system.dofs.n_u
+    bad = A.copy()  # same pattern, K block negated: not quasi-definite
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    bad.data[(rows < n_u) & (A.indices < n_u)] *= -1.0
+    with pytest.raises(FactorisationError, match="not definite"):
+        MultifrontalFactor(sym, bad)
+
+    class Fake:  # a "system" whose matrix is the bad one
+        def __init__(self):
+            self.grid, self.dofs, self.version = system.grid, system.dofs, 0
+
+        def matrix(self, dt):
+            return bad
+
+    solver = DirectSolver()
+    with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
+        solver.prepare(Fake(), DT)
+    assert "falling back" in caplog.text and solver.active_method == "colamd"
+    b = rhs_for(A, 8)
+    x = solver.solve(b)
+    assert np.linalg.norm(bad @ x - b) / np.linalg.norm(b) < 1e-8
+
+
+def test_direct_solver_methods_agree(callus):
+    system, A, _ = callus
+    b = rhs_for(A, 9)
+    xs = {}
+    for method in ("multifrontal", "superlu"):
+        s = DirectSolver(method=method)
+        s.prepare(system, DT)
+        xs[method] = s.solve(b)
+        assert s.factor_bytes > 0 and s.active_method == method
+    ref = xs["superlu"]
+    assert np.abs(xs["multifrontal"] - ref).max() / np.abs(ref).max() < 1e-9
+
+
+def test_factor_stores_less_than_superlu(callus):
+    """One triangle of dense fronts vs SuperLU's L and U in the same order."""
+    system, A, sym = callus
+    mf, lu = DirectSolver(method="multifrontal"), DirectSolver(method="superlu")
+    mf.prepare(system, DT)
+    lu.prepare(system, DT)
+    assert mf.factor_bytes < lu.factor_bytes
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(ValueError, match="method"):
+        DirectSolver(method="cholmod")
+    with pytest.raises(ValueError, match="threads"):
+        DirectSolver(threads=0)
