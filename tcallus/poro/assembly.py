@@ -158,6 +158,7 @@ class PoroSystem:
         self._nodal = [ti.ndarray(f64, grid.n_nodes) for _ in range(3)]
         self.materials: ElementMaterials | None = None
         self.version = 0  # increments with every material update
+        self._full = None  # (source of each entry, indices, indptr, shape) of matrix()
 
     @property
     def n(self) -> int:
@@ -181,13 +182,32 @@ class PoroSystem:
         log.debug("assembly %.3f s (%d dofs)", time.perf_counter() - t0, self.n)
 
     def pp_block(self, dt: float) -> sp.csr_matrix:
-        """C = dt H + L + M (positive semi-definite)."""
-        return (dt * self.H + self.L + self.M).tocsr()
+        """C = dt H + L + M (positive semi-definite), on the fixed pattern of the
+        pressure blocks (entries that happen to cancel stay as explicit zeros)."""
+        H, L, M = self.H, self.L, self.M
+        return sp.csr_matrix((dt * H.data + L.data + M.data, H.indices, H.indptr), shape=H.shape)
 
     def matrix(self, dt: float) -> sp.csr_matrix:
-        """Full symmetric indefinite step matrix [[K, -Q], [-Q^T, -C]]."""
-        Q = self.Q
-        return sp.bmat([[self.K, -Q], [-Q.T, -self.pp_block(dt)]], format="csr")
+        """Full symmetric indefinite step matrix [[K, -Q], [-Q^T, -C]].
+
+        Its sparsity pattern is the same for every dt and every set of
+        materials (the direct solver's symbolic analysis relies on it): it is
+        built once, with the position of every block entry, and each call only
+        gathers the values.
+        """
+        C = self.pp_block(dt)
+        vals = np.concatenate([self.K.data, -self.Q.data, -C.data])
+        if self._full is None:
+            nK, nQ = self.K.nnz, self.Q.nnz
+            code = lambda B, off: sp.csr_matrix(  # noqa: E731
+                (np.arange(off + 1, off + B.nnz + 1, dtype=np.float64), B.indices, B.indptr),
+                shape=B.shape)
+            Kc, Qc, Cc = code(self.K, 0), code(self.Q, nK), code(C, nK + nQ)
+            full = sp.bmat([[Kc, Qc], [Qc.T, Cc]], format="csr")
+            full.sort_indices()
+            self._full = (full.data.astype(np.int64) - 1, full.indices, full.indptr, full.shape)
+        src, indices, indptr, shape = self._full
+        return sp.csr_matrix((vals[src], indices, indptr), shape=shape)
 
     def rhs(self, f_u: np.ndarray, x_old: np.ndarray) -> np.ndarray:
         """Right-hand side of a step from the load vector and previous state."""

@@ -209,6 +209,11 @@ class Symbolic:
             raise RuntimeError("multifrontal: the root front has a boundary")  # pragma: no cover
         self.sign = np.ones(n)
         self.sign[dofs.n_u:] = -1.0
+        # the solves work in elimination order: own unknowns are a slice there
+        self.order = np.argsort(pos)             # position -> unknown
+        self.sign_pos = self.sign[self.order]
+        self.own_start = np.array([pos[f.own[0]] for f in self.fronts], dtype=np.int64)
+        self.bnd_pos = [pos[f.bnd].astype(np.intp) for f in self.fronts]
         # first front of each front's subtree (postorder: the subtree is a range)
         self.first = np.arange(len(self.fronts))
         for f, fr in enumerate(self.fronts):
@@ -351,24 +356,30 @@ class MultifrontalFactor:
                    + sum(x.nbytes for x in self.L21 if x is not None))
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        """x = A^-1 b (forward substitution, J, backward substitution)."""
+        """x = A^-1 b (forward substitution, J, backward substitution), in
+        elimination order so that every front's own unknowns are a slice."""
         sym = self.symbolic
-        y = np.array(b, dtype=np.float64, copy=True)
-        fronts = sym.fronts
+        y = np.asarray(b, dtype=np.float64)[sym.order]
         M, L21s = self.M, self.L21
+        starts, bnds = sym.own_start, sym.bnd_pos
         trsv = blas.dtrsv
-        for fid, fr in enumerate(fronts):
-            yo = trsv(M[fid], y[fr.own], lower=1)
-            y[fr.own] = yo
+        nfr = len(sym.fronts)
+        for fid in range(nfr):
+            a = starts[fid]
+            e = a + M[fid].shape[0]
+            yo = trsv(M[fid], y[a:e], lower=1)
+            y[a:e] = yo
             L21 = L21s[fid]
             if L21 is not None:
-                y[fr.bnd] -= L21 @ yo
-        y *= sym.sign
-        for fid in range(len(fronts) - 1, -1, -1):
-            fr = fronts[fid]
-            zo = y[fr.own]
+                bp = bnds[fid]
+                y[bp] -= L21 @ yo
+        y *= sym.sign_pos
+        for fid in range(nfr - 1, -1, -1):
+            a = starts[fid]
+            e = a + M[fid].shape[0]
             L21 = L21s[fid]
-            if L21 is not None:
-                zo -= L21.T @ y[fr.bnd]
-            y[fr.own] = trsv(M[fid], zo, lower=1, trans=1)
-        return y
+            zo = y[a:e] if L21 is None else y[a:e] - L21.T @ y[bnds[fid]]
+            y[a:e] = trsv(M[fid], zo, lower=1, trans=1)
+        x = np.empty_like(y)
+        x[sym.order] = y
+        return x
