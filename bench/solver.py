@@ -274,38 +274,47 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
     row = {"status": "ok"}
     states = []
     gc.collect()
-    with PeakMemory(trace) as mem:
-        t0 = time.perf_counter()
-        try:
-            solver = with_deadline(make(name), t0 + budget)
-            model = PoroelasticModel(case.grid, case.bc, case.materials, solver=solver)
-            t1 = time.perf_counter()
-            row["dofs"] = model.system.n
+    mem = None
+    t0 = time.perf_counter()
+    r0 = _rss_mb()
+    try:
+        solver = with_deadline(make(name), t0 + budget)
+        model = PoroelasticModel(case.grid, case.bc, case.materials, solver=solver)
+        t1 = time.perf_counter()
+        row["assembly_mb"] = _rss_mb() - r0
+        row["dofs"] = model.system.n
+        # memory of the solver's day: the step matrix, analysis, factor or
+        # hierarchy and vectors, after the assembly every solver shares (the
+        # scipy baseline is measured the same way: from the assembled system)
+        with PeakMemory(trace) as mem:
             res = model.run(times, forces, record=lambda t, x: x.copy())
-            states = res.records
-            row["iterations"] = [int(i) for i in res.iterations]
-        except BudgetExceeded:
-            t1 = locals().get("t1", time.perf_counter())
-            row["status"] = "skipped (budget)"
-            row["note"] = (f"aborted after {time.perf_counter() - t0:.0f} s > --max-seconds "
-                           f"{budget:g}, {solver.stats['solves']}/{RAMP_STEPS} steps done")
-        except ImportError as exc:
-            t1 = locals().get("t1", time.perf_counter())
-            row["status"] = "not installed"
-            row["note"] = f"{exc} (pip install pypardiso to include this peer)"
-        except (SolverError, MemoryError, RuntimeError) as exc:
-            t1 = locals().get("t1", time.perf_counter())
-            row["status"] = "failed"
-            row["note"] = f"{type(exc).__name__}: {exc}"
-        t2 = time.perf_counter()
+        states = res.records
+        row["iterations"] = [int(i) for i in res.iterations]
+    except BudgetExceeded:
+        t1 = locals().get("t1", time.perf_counter())
+        row["status"] = "skipped (budget)"
+        row["note"] = (f"aborted after {time.perf_counter() - t0:.0f} s > --max-seconds "
+                       f"{budget:g}, {solver.stats['solves']}/{RAMP_STEPS} steps done")
+    except ImportError as exc:
+        t1 = locals().get("t1", time.perf_counter())
+        row["status"] = "not installed"
+        row["note"] = f"{exc} (pip install pypardiso to include this peer)"
+    except (SolverError, MemoryError, RuntimeError) as exc:
+        t1 = locals().get("t1", time.perf_counter())
+        row["status"] = "failed"
+        row["note"] = f"{type(exc).__name__}: {exc}"
+    t2 = time.perf_counter()
     st = solver.stats if "solver" in locals() else {"setup_s": 0.0, "solve_s": 0.0}
     assembly = t1 - t0
     row.update(assembly_s=assembly, solver_setup_s=st["setup_s"],
                setup_s=assembly + st["setup_s"], solve_s=(t2 - t1) - st["setup_s"],
-               total_s=t2 - t0, rss_mb=mem.rss_mb, py_mb=mem.py_mb)
+               total_s=t2 - t0, rss_mb=mem.rss_mb if mem else None,
+               py_mb=mem.py_mb if mem else None)
+    if "analysis_s" in st:
+        row["analysis_s"] = st["analysis_s"]
     if getattr(solver, "factor_bytes", 0):
         row["factor_mb"] = solver.factor_bytes / 2 ** 20
-    if hasattr(solver, "timings") and solver.timings:
+    if name == "taichi-ldlt" and getattr(solver, "timings", None):
         row["ldlt"] = {k: (float(v) if isinstance(v, (float, np.floating)) else int(v))
                        for k, v in solver.timings.items()}
         row["refinements"] = int(solver.stats.get("refinements", 0))
@@ -377,7 +386,8 @@ def compile_times(case: Case, solvers) -> dict:
 COLS = [
     ("level", "L", "{:d}"), ("elements", "elements", "{:d}"), ("dofs", "dofs", "{:d}"),
     ("solver", "solver", "{}"), ("setup_s", "setup s", "{:.3f}"),
-    ("assembly_s", "(assembly)", "{:.3f}"), ("solve_s", "solve s", "{:.3f}"),
+    ("assembly_s", "(assembly)", "{:.3f}"), ("analysis_s", "(analysis)", "{:.3f}"),
+    ("solve_s", "solve s", "{:.3f}"),
     ("total_s", "total s", "{:.3f}"), ("scipy_s", "scipy s", "{:.3f}"),
     ("ratio", "scipy/tc", "{:.2f}"), ("its_per_step", "its/step", "{:.1f}"),
     ("rss_mb", "peak RSS MB", "{:.0f}"), ("mem_ratio", "RSS/splu", "{:.2f}"),
@@ -417,9 +427,11 @@ def main(argv=None):
     ap.add_argument("--arch", default="cpu")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--json", default=None, help="write the rows (and metadata) to this file")
-    ap.add_argument("--tracemalloc", choices=("auto", "on", "off"), default="auto",
-                    help="tracemalloc (py MB column) per case; 'auto' (default): on except for "
-                         "jacobi-cg, whose Python-level Schur loop it slowed by ~70 %% at level 0")
+    ap.add_argument("--tracemalloc", choices=("auto", "on", "off"), default="off",
+                    help="tracemalloc (py MB column) per case; 'off' (default): it slows "
+                         "Python-level loops (jacobi-cg's Schur loop by ~70 %%, the multifrontal "
+                         "front loop several times) and the peak RSS column is exact without it; "
+                         "'auto': on except for jacobi-cg")
     ap.add_argument("--cold-cache", action="store_true",
                     help="use an empty Taichi offline cache, so first calls compile")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
@@ -511,7 +523,7 @@ def main(argv=None):
                         if base["scipy-splu"]["rss_mb"] > 0:
                             row["mem_ratio"] = r["rss_mb"] / base["scipy-splu"]["rss_mb"]
                         row["err_ref"] = rel_diff(states, base["ref"], base["n_u"])
-                hist.append((level, r["total_s"], r["rss_mb"], r["status"]))
+                hist.append((level, r["total_s"], r["rss_mb"] or 0.0, r["status"]))
                 del states
             if "total_s" not in row and row["status"].startswith("skipped"):
                 hist.append((level, pred or 0.0, 0.0, row["status"]))
@@ -528,7 +540,8 @@ def main(argv=None):
           "solve), assembly excluded (>1: tcallus faster). 'direct' = the default: multifrontal "
           "signed Cholesky on the nested-dissection tree; 'direct-superlu' = SuperLU in the same "
           "order, unpivoted; 'pypardiso' = MKL PARDISO (peer, when installed). peak RSS = peak resident "
-          "memory growth of the case, py = tracemalloc peak ('-': off). diff scipy / err ref = "
+          "memory growth of the solver's day (step matrix, analysis, factor / hierarchy, "
+          "vectors), measured from the assembled system for every row incl. scipy, py = tracemalloc peak ('-': off). diff scipy / err ref = "
           "max over the 10 states and the u, p blocks of |x - y|_inf / |y|_inf against scipy "
           "splu / the refined reference. OPENBLAS_NUM_THREADS=1.")
     print_table(rows)

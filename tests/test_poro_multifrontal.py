@@ -96,7 +96,7 @@ def test_factor_reconstructs_the_matrix():
     n = system.n
     L = np.zeros((n, n))
     for fid, fr in enumerate(sym.fronts):
-        L[np.ix_(fr.own, fr.own)] = np.tril(F.M[fid])
+        L[np.ix_(fr.own, fr.own)] = F.lower(fid)
         if F.L21[fid] is not None:
             L[np.ix_(fr.bnd, fr.own)] = F.L21[fid]
     LJLt = L @ np.diag(sym.sign) @ L.T

@@ -59,9 +59,8 @@ class Front:
     bnd: np.ndarray        # global unknowns of enclosing separators it couples to (by position)
     children: list[int]    # fronts whose update matrices it assembles
     ptr: np.ndarray        # positions in A.data of the entries it assembles (rows own)
-    flat: np.ndarray       # their flat local index in the Fortran-order front (row + col * nf)
-    mptr: np.ndarray       # entries (own row, bnd col) mirrored into the (bnd, own) block
-    mflat: np.ndarray
+    flat: np.ndarray       # their flat index in the lower triangle of the Fortran-order
+                           # front matrix (row + col * nf, row >= col)
     runs: list[list[tuple[int, int, int]]]  # per child: (child pos, front pos, length) of
                                             # the contiguous runs of the child's bnd here
 
@@ -125,7 +124,7 @@ def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
 class Symbolic:
     """The front tree of one (grid, dof map) and one matrix pattern."""
 
-    def __init__(self, grid, dofs, pattern, leaf: int = 32):
+    def __init__(self, grid, dofs, pattern, leaf: int = 48):
         n_i, n_j = grid.nr + 1, grid.nz + 1
         n = dofs.n
         indptr = pattern.indptr.astype(np.int64)
@@ -191,18 +190,22 @@ class Symbolic:
             loc[idx] = np.arange(nf)
             rows = np.repeat(np.arange(own.size), np.diff(indptr)[own])
             cols = loc[indices[p]]
-            ok = cols >= 0  # columns of descendants came in through the updates
+            # the front is used through its lower triangle only (Fortran order,
+            # row >= col): entries of descendants' columns came in through the
+            # updates; own-own entries appear twice in a symmetric matrix
+            ok = (cols >= 0) & ((cols >= own.size) | (rows >= cols))
             p, rows, cols = p[ok], rows[ok], cols[ok]
-            mb = cols >= own.size
+            hi, lo = np.maximum(rows, cols), np.minimum(rows, cols)
             cmap = [loc[self.fronts[c].bnd] for c in kids]
-            for c, m in zip(kids, cmap):
+            for m in cmap:
                 if np.any(m < 0):
                     raise RuntimeError("multifrontal: a child's update escapes its parent")  # pragma: no cover
+            if nf * nf >= 2 ** 31:
+                raise ValueError(f"multifrontal: a front of {nf} unknowns is too large")
             self.fronts.append(Front(
                 own=own, n_own_u=int(np.count_nonzero(own < dofs.n_u)), bnd=bnd,
-                children=list(kids),
-                ptr=p.astype(np.int32), flat=(rows + cols * nf).astype(np.int32),
-                mptr=p[mb].astype(np.int32), mflat=(cols[mb] + rows[mb] * nf).astype(np.int32),
+                children=list(kids), ptr=p.astype(np.int32),
+                flat=(hi + lo * nf).astype(np.int32),
                 runs=[_runs(m) for m in cmap]))
             loc[idx] = -1
         if self.fronts[-1].bnd.size:
@@ -212,7 +215,8 @@ class Symbolic:
         # the solves work in elimination order: own unknowns are a slice there
         self.order = np.argsort(pos)             # position -> unknown
         self.sign_pos = self.sign[self.order]
-        self.own_start = np.array([pos[f.own[0]] for f in self.fronts], dtype=np.int64)
+        self.own_start = [int(pos[f.own[0]]) for f in self.fronts]
+        self.own_size = [int(f.own.size) for f in self.fronts]
         self.bnd_pos = [pos[f.bnd].astype(np.intp) for f in self.fronts]
         # first front of each front's subtree (postorder: the subtree is a range)
         self.first = np.arange(len(self.fronts))
@@ -229,8 +233,9 @@ class Symbolic:
 
     @property
     def factor_entries(self) -> int:
-        """Stored factor entries (dense front blocks: own^2 + bnd x own)."""
-        return int(sum(f.own.size ** 2 + f.bnd.size * f.own.size for f in self.fronts))
+        """Stored factor entries (packed own triangle + bnd x own per front)."""
+        return int(sum(f.own.size * (f.own.size + 1) // 2 + f.bnd.size * f.own.size
+                       for f in self.fronts))
 
     @property
     def max_front(self) -> int:
@@ -289,7 +294,8 @@ class MultifrontalFactor:
         self.symbolic = symbolic
         self.threads = max(1, int(threads))
         fronts = symbolic.fronts
-        self.M: list[np.ndarray | None] = [None] * len(fronts)    # own x own, lower = factor
+        self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
+        self._tri: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
         updates: dict[int, np.ndarray] = {}
         data = np.ascontiguousarray(A.data, dtype=np.float64)
@@ -309,8 +315,18 @@ class MultifrontalFactor:
                         fut.result()
                 for f in tops:
                     self._eliminate(f, data, updates)
+        self._tri = {}
         if updates:
             raise RuntimeError("multifrontal: update matrices left over")  # pragma: no cover
+
+    def lower(self, fid: int) -> np.ndarray:
+        """The dense lower-triangular own x own factor block of front ``fid``."""
+        s = self.symbolic.fronts[fid].own.size
+        out = np.zeros((s, s))
+        i, j = np.tril_indices(s)
+        order = np.lexsort((i, j))
+        out[i[order], j[order]] = self.M[fid]
+        return out
 
     def _eliminate(self, fid: int, data: np.ndarray, updates: dict) -> None:
         fr = self.symbolic.fronts[fid]
@@ -321,7 +337,6 @@ class MultifrontalFactor:
         F = np.zeros((nf, nf), order="F")
         Fr = F.reshape(-1, order="F")
         Fr[fr.flat] = data[fr.ptr]
-        Fr[fr.mflat] = data[fr.mptr]
         for c, runs in zip(fr.children, fr.runs):
             U = updates.pop(c)
             for ia, (ca, pa, la) in enumerate(runs):  # lower-triangle blocks only
@@ -340,7 +355,12 @@ class MultifrontalFactor:
             raise FactorisationError(
                 f"front {fid} ({s} unknowns): leading minor {info} not definite "
                 "(the matrix is not quasi-definite)")
-        self.M[fid] = np.array(F[:s, :s], order="F")
+        tri = self._tri.get(s)
+        if tri is None:
+            i, j = np.tril_indices(s)
+            order = np.lexsort((i, j))  # column-major packed lower ('L' of dtpsv)
+            tri = self._tri[s] = (i[order], j[order])
+        self.M[fid] = Fr[tri[0] + tri[1] * nf]  # packed lower triangle
         if b:
             lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
             lp.syrk_lower(F, s, b, (s, 0), nu, -1.0, 1.0)         # F22 - G_u G_u^T
@@ -362,12 +382,14 @@ class MultifrontalFactor:
         y = np.asarray(b, dtype=np.float64)[sym.order]
         M, L21s = self.M, self.L21
         starts, bnds = sym.own_start, sym.bnd_pos
-        trsv = blas.dtrsv
+        tpsv = blas.dtpsv
+        sizes = sym.own_size
         nfr = len(sym.fronts)
         for fid in range(nfr):
             a = starts[fid]
-            e = a + M[fid].shape[0]
-            yo = trsv(M[fid], y[a:e], lower=1)
+            n = sizes[fid]
+            e = a + n
+            yo = tpsv(n, M[fid], y[a:e], lower=1)
             y[a:e] = yo
             L21 = L21s[fid]
             if L21 is not None:
@@ -376,10 +398,11 @@ class MultifrontalFactor:
         y *= sym.sign_pos
         for fid in range(nfr - 1, -1, -1):
             a = starts[fid]
-            e = a + M[fid].shape[0]
+            n = sizes[fid]
+            e = a + n
             L21 = L21s[fid]
             zo = y[a:e] if L21 is None else y[a:e] - L21.T @ y[bnds[fid]]
-            y[a:e] = trsv(M[fid], zo, lower=1, trans=1)
+            y[a:e] = tpsv(n, M[fid], zo, lower=1, trans=1)
         x = np.empty_like(y)
         x[sym.order] = y
         return x

@@ -165,8 +165,10 @@ class DirectSolver(StepSolver):
 
         if (self._symbolic is None or self._symbolic_key != id(system)
                 or not self._symbolic.matches(self._A)):
+            t0 = time.perf_counter()
             self._symbolic = Symbolic(system.grid, system.dofs, self._A)
             self._symbolic_key = id(system)
+            self.stats["analysis_s"] = self.stats.get("analysis_s", 0.0) + time.perf_counter() - t0
         self._perm = None
         self._mf = MultifrontalFactor(self._symbolic, self._A,
                                       threads=self.threads or cpu_threads())
