@@ -552,7 +552,8 @@ class SolverConfig(_Section):
 
     _prefix = "solver"
 
-    name: str = param("direct", "Solver: sparse direct (SuperLU, nested-dissection ordering), "
+    name: str = param("direct", "Solver: sparse direct (multifrontal signed Cholesky on the "
+                      "grid's nested-dissection tree, factorised once per day), "
                       "Jacobi-preconditioned CG on the Schur complement (Taichi kernels), "
                       "Taichi's sparse LDLT, GMRES with geometric-multigrid block "
                       "preconditioning (Taichi kernels), or auto (direct while it fits in "

@@ -57,11 +57,12 @@ guess as is; ``"zero"`` ignores it. Measured (bench/mg_study.py, L0-L2):
 zero 370, extrapolated ~260 (-30 %), projected ~185 (-50 %) iterations per
 day.
 
-Measured on the 2-core development machine (bench/mg_study.py): iterations
-per ramp step ~18-22 from L0 (7k unknowns) to L3 (456k); one day at L2 in
-~6 s (scipy splu: 14 s) with 1/8 of splu's memory, but the nested-dissection
-``direct`` solver is 2-3x faster than this solver at every level up to L3,
-so :class:`AutoSolver` uses it while its factor fits in memory.
+Measured on the 2-core development machine (bench/solver.py): iterations
+per ramp step ~18-20 from L0 (7k unknowns) to L3 (456k); one day at L2 in
+~8-10 s (scipy splu: 14-23 s) with 1/8 of splu's memory, but the multifrontal
+``direct`` solver is ~3x faster than this solver at every level up to L3
+with about the same memory, so :class:`AutoSolver` uses it while its factor
+fits in memory.
 """
 from __future__ import annotations
 
@@ -810,17 +811,20 @@ class AutoSolver(StepSolver):
     its predicted peak memory stays below ``memory_fraction`` of the machine's
     memory, ``mg-gmres`` beyond (or from ``threshold`` unknowns when given).
 
-    Measured by bench/mg_study.py on the 2-core development machine (one day,
-    10-step ramp, callus model): the direct solver's day was 2-3x faster than
-    mg-gmres at every level L0..L3 (7k..456k unknowns), so on time alone
-    there is no crossover up to L3; its memory grows ~5 KB per unknown
-    (2.2 GB at L3) against ~2.3 KB for mg-gmres, so mg-gmres takes over
-    where a factorisation would no longer fit (about L4 with 24 GB).
+    Measured by bench/solver.py on the 2-core development machine (one day,
+    10-step ramp, callus model): the multifrontal direct solver's day is ~3x
+    faster than mg-gmres at every level L0..L3 (7k..456k unknowns), so on
+    time alone there is no crossover up to L3. Its factor holds about
+    11 n log2(n) values for n unknowns (nested dissection of a 2-D grid:
+    168 per unknown at L2, ~200 at L3), so mg-gmres, whose memory grows
+    linearly, takes over where a factorisation would no longer fit.
     """
 
     name = "auto"
-    #: peak memory of the direct solver per unknown (MB), measured at L2-L3 plus a margin
-    DIRECT_MB_PER_DOF = 5.5e-3
+    #: factor values per unknown and log2(unknowns), fitted at L2-L3
+    DIRECT_ENTRIES_PER_DOF_LOG = 11.0
+    #: peak memory over the factor's (the step matrix, transient fronts), measured at L2-L3
+    DIRECT_OVERHEAD = 1.5
 
     def __init__(self, threshold: int | None = None, memory_fraction: float = 0.4,
                  **mg_options):
@@ -836,14 +840,21 @@ class AutoSolver(StepSolver):
         """'direct' or 'mg-gmres' for a system of n unknowns."""
         if self.threshold is not None:
             return "mg-gmres" if n >= self.threshold else "direct"
-        need = self.DIRECT_MB_PER_DOF * n
-        return "direct" if need <= self.memory_fraction * _mem_total_mb() else "mg-gmres"
+        return "direct" if self.direct_mb(n) <= self.memory_fraction * _mem_total_mb() else "mg-gmres"
+
+    @classmethod
+    def direct_mb(cls, n: int) -> float:
+        """Predicted peak memory (MB) of the direct solver for n unknowns."""
+        entries = cls.DIRECT_ENTRIES_PER_DOF_LOG * n * np.log2(max(n, 2))
+        return cls.DIRECT_OVERHEAD * 8.0 * entries / 2 ** 20
 
     def _setup(self, system, dt):
         name = self.choose(system.n)
         if self.inner is None or self.inner.name != name:
             self.inner = (MultigridGMRES(**self._mg_options) if name == "mg-gmres"
                           else DirectSolver())
+            log.info("solver auto: direct predicted %.0f MB for %d unknowns",
+                     self.direct_mb(system.n), system.n)
             log.info("solver auto: %s for %d unknowns", name, system.n)
         self.inner.prepare(system, dt)
 
