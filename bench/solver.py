@@ -215,7 +215,7 @@ def with_deadline(solver, deadline: float):
 
 
 # ---------------------------------------------------------------------- cases
-def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4) -> dict:
+def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4, repeat: int = 1) -> dict:
     """splu (default and symmetric mode) on tcallus's assembled step matrix;
     the refined reference states; the system for the solver cases' sizes."""
     from tcallus.poro.assembly import PoroSystem
@@ -234,18 +234,28 @@ def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4) -> dict:
                                options=dict(SymmetricMode=True)),
     }
     for name, kw in variants.items():
-        gc.collect()
-        with PeakMemory(trace) as mem:
-            t0 = time.perf_counter()
-            A = system.matrix(dt).tocsc()
-            lu = spla.splu(A, **kw)
-            t1 = time.perf_counter()
-            x = np.zeros(system.n)
-            states = []
-            for F in forces:
-                x = lu.solve(system.rhs(F * unit, x))
-                states.append(x)
-            t2 = time.perf_counter()
+        timings = []
+        for k in range(repeat):  # the median of ``repeat`` days; memory of the first
+            gc.collect()
+            with PeakMemory(trace) as m:
+                t0 = time.perf_counter()
+                A = system.matrix(dt).tocsc()
+                lu = spla.splu(A, **kw)
+                t1 = time.perf_counter()
+                x = np.zeros(system.n)
+                states = []
+                for F in forces:
+                    x = lu.solve(system.rhs(F * unit, x))
+                    states.append(x)
+                t2 = time.perf_counter()
+            if k == 0:
+                mem = m
+            timings.append((t2 - t0, t1 - t0, t2 - t1))
+            if k < repeat - 1:
+                del lu, A
+        timings.sort()
+        _, su, so = timings[len(timings) // 2]
+        t0, t1, t2 = 0.0, su, su + so
         out[name] = {"setup_s": t1 - t0, "solve_s": t2 - t1, "total_s": t2 - t0,
                      "rss_mb": mem.rss_mb, "py_mb": mem.py_mb, "states": states,
                      "lu_nnz": int(lu.L.nnz + lu.U.nnz)}
@@ -424,6 +434,8 @@ def main(argv=None):
                     help="budget per (level, solver) case: a case predicted to exceed it from the "
                          "earlier levels is not started, a running one is aborted between solves "
                          "(default 300)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="days per case (scipy baselines too); the median day is reported")
     ap.add_argument("--arch", default="cpu")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--json", default=None, help="write the rows (and metadata) to this file")
@@ -477,7 +489,7 @@ def main(argv=None):
         print(f"\n## level {level}: {case.n_elements} elements", flush=True)
         base = None
         if not args.no_scipy:
-            base = scipy_baseline(case, trace)
+            base = scipy_baseline(case, trace, repeat=args.repeat)
             for name in ("scipy-splu", "scipy-splu-sym"):
                 b = base[name]
                 rows.append(dict(level=level, elements=case.n_elements, dofs=base["n"], solver=name,
@@ -512,6 +524,16 @@ def main(argv=None):
                            note=f"predicted {pred_mem:.0f} MB > 80 % of available memory")
             else:
                 r, states = run_solver(case, name, args.max_seconds, trace_for(name))
+                if r["status"] == "ok" and args.repeat > 1:  # keep the median day
+                    runs = [(r, states)]
+                    for _ in range(args.repeat - 1):
+                        runs.append(run_solver(case, name, args.max_seconds, trace_for(name)))
+                    first_rss = r["rss_mb"]  # later days reuse memory the allocator kept
+                    runs.sort(key=lambda rs: rs[0]["total_s"])
+                    r, states = runs[len(runs) // 2]
+                    r["rss_mb"] = first_rss
+                    r["repeats_total_s"] = [x[0]["total_s"] for x in runs]
+                    del runs
                 row.update(r)
                 if r["status"] == "ok":
                     its = r.get("iterations", [])

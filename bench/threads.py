@@ -1,10 +1,13 @@
 """Per-day time of the healing model on 1 vs 2 (or N) CPU threads, per level.
 
-    python bench/threads.py --levels 1 2 --threads 1 2 --days 5
+    python bench/threads.py --levels 1 2 --threads 1 2 --days 5 --repeat 3
 
-Each (level, threads) runs in its own process (Taichi's thread pool is fixed
-at init); prints the median seconds per day and the speed-up against the first
-thread count. Asserts nothing.
+Each (level, threads) runs in its own process (Taichi's thread pool and the
+direct solver's tree threads are fixed at init); the thread counts alternate
+(1, 2, 1, 2, ...) for ``--repeat`` rounds, so that the slow drifts of a shared
+machine's speed hit both alike. Prints, per level and thread count, the median
+over the rounds of each process's median seconds per day (warm-up day
+excluded) and the speed-up against the first thread count. Asserts nothing.
 """
 from __future__ import annotations
 
@@ -12,6 +15,8 @@ import argparse
 import json
 import subprocess
 import sys
+
+import numpy as np
 
 CHILD = r"""
 import json, sys, time, numpy as np
@@ -37,20 +42,29 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--days", type=int, default=5)
     ap.add_argument("--solver", default="direct")
+    ap.add_argument("--repeat", type=int, default=3, help="alternating rounds (default 3)")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
     rows = []
     for L in a.levels:
-        base = None
+        runs: dict[int, list[float]] = {t: [] for t in a.threads}
+        elements = None
+        for k in range(a.repeat):
+            for t in a.threads:
+                out = subprocess.run([sys.executable, "-c", CHILD, str(L), str(t), str(a.days),
+                                      a.solver], capture_output=True, text=True, check=True).stdout
+                r = json.loads(out.strip().splitlines()[-1])
+                elements = r["elements"]
+                runs[t].append(r["s_per_day"])
+                print(f"  L{L} round {k + 1} threads {t}: {r['s_per_day']:.3f} s/day", flush=True)
+        base = float(np.median(runs[a.threads[0]]))
         for t in a.threads:
-            out = subprocess.run([sys.executable, "-c", CHILD, str(L), str(t), str(a.days), a.solver],
-                                 capture_output=True, text=True, check=True).stdout
-            r = json.loads(out.strip().splitlines()[-1])
-            base = base or r["s_per_day"]
-            r["speedup"] = base / r["s_per_day"]
+            med = float(np.median(runs[t]))
+            r = {"level": L, "threads": t, "elements": elements, "s_per_day": med,
+                 "rounds": runs[t], "speedup": base / med}
             rows.append(r)
-            print(f"L{L} ({r['elements']} elements) threads {t}: {r['s_per_day']:.3f} s/day, "
-                  f"speed-up {r['speedup']:.2f}x", flush=True)
+            print(f"L{L} ({elements} elements) threads {t}: {med:.3f} s/day (median of "
+                  f"{len(runs[t])}), speed-up {r['speedup']:.2f}x", flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=2)

@@ -552,13 +552,14 @@ class SolverConfig(_Section):
 
     _prefix = "solver"
 
-    name: str = param("direct", "Solver: sparse direct (multifrontal signed Cholesky on the "
-                      "grid's nested-dissection tree, factorised once per day), "
+    name: str = param("auto", "Solver: auto (the default: direct while its factor is "
+                      "predicted to fit in 40 % of the memory, mg-gmres beyond; on every grid "
+                      "measured, L0-L3, direct was the fastest), direct (multifrontal signed "
+                      "Cholesky on the grid's nested-dissection tree, factorised once per day), "
                       "Jacobi-preconditioned CG on the Schur complement (Taichi kernels), "
-                      "Taichi's sparse LDLT, GMRES with geometric-multigrid block "
-                      "preconditioning (Taichi kernels), or auto (direct while it fits in "
-                      "memory, mg-gmres beyond).",
-                      choices=("direct", "jacobi-cg", "taichi-ldlt", "mg-gmres", "auto"))
+                      "Taichi's sparse LDLT, or GMRES with geometric-multigrid block "
+                      "preconditioning (Taichi kernels).",
+                      choices=("auto", "direct", "jacobi-cg", "taichi-ldlt", "mg-gmres"))
     rtol: float = param(1e-10, "Outer relative residual tolerance of the iterative solvers.",
                         "dimensionless", min=0.0, max=1e-2, min_exclusive=True,
                         max_exclusive=True)

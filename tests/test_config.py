@@ -34,7 +34,7 @@ def test_defaults_valid_and_as_specified():
     assert c.tissues.cortical_bone == C.TissueParams(20000.0, 0.30, 1e-17, 0.04)
     assert c.output.map_days == (1, 2, 5, 11, 15, 20, 30, 60)
     assert c.geometry.drained_faces == ("marrow_end", "periosteal_surface")
-    assert c.solver.name == "direct" and c.runtime.arch == "cpu"
+    assert c.solver.name == "auto" and c.runtime.arch == "cpu"
 
 
 def test_defaults_agree_with_the_physics_modules():
@@ -208,7 +208,7 @@ def test_numeric_ranges(key, value, msg):
     ("geometry.drained_faces", "marrow_end", r"must be a list"),
     ("geometry.drained_faces", ["marrow_end", "callus_surfce"],
      r"item 'callus_surfce': not one of .*\(did you mean 'callus_surface'\?\)"),
-    ("solver.name", "jacobi", r"not one of direct, jacobi-cg, taichi-ldlt"),
+    ("solver.name", "jacobi", r"not one of auto, direct, jacobi-cg, taichi-ldlt"),
 ])
 def test_wrong_types(key, value, msg):
     with pytest.raises(ConfigError, match=msg):

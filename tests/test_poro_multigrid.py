@@ -251,3 +251,14 @@ def test_auto_solver_picks_by_size(coarse):
     forced = AutoSolver(threshold=0)
     _, res = ramp(case, forced, steps=1)
     assert forced.inner.name == "mg-gmres" and res.iterations[0] > 0
+    # below the crossover auto is the direct solver, bitwise
+    _, ra = ramp(case, AutoSolver(), steps=2)
+    _, rd = ramp(case, make_solver("direct"), steps=2)
+    assert all(np.array_equal(a, d) for a, d in zip(ra.records, rd.records))
+
+
+def test_auto_memory_model_grows_like_nested_dissection():
+    # ~11 n log2 n factor values: L2 (114k unknowns) ~ 0.2-0.4 GB, L5 (7.3M) > 9.6 GB
+    assert 150 < AutoSolver.direct_mb(114_255) < 450
+    assert AutoSolver.direct_mb(7_300_000) > 0.4 * 24_000
+    assert AutoSolver.direct_mb(2 * 10 ** 6) > 2 * AutoSolver.direct_mb(10 ** 6)

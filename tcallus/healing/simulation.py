@@ -136,7 +136,7 @@ class HealingSimulation:
         opts = {}
         if s.name == "jacobi-cg":
             opts = dict(rtol=s.rtol, inner_rtol=s.inner_rtol, maxit=s.max_iterations)
-        elif s.name == "mg-gmres":  # its rtol is per block (see tcallus.poro.multigrid)
+        elif s.name in ("mg-gmres", "auto"):  # mg rtol is per block (see tcallus.poro.multigrid)
             opts = dict(maxit=s.max_iterations)
         self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
                                      solver=s.name, stab_factor=s.stabilisation, **opts)

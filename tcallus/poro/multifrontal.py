@@ -217,6 +217,10 @@ class Symbolic:
         self.sign_pos = self.sign[self.order]
         self.own_start = [int(pos[f.own[0]]) for f in self.fronts]
         self.own_size = [int(f.own.size) for f in self.fronts]
+        # the factor lives in one buffer, front after front (packed own
+        # triangle, then the bnd x own block): one allocation, read in order
+        sz = [f.own.size * (f.own.size + 1) // 2 + f.bnd.size * f.own.size for f in self.fronts]
+        self.factor_offset = np.concatenate([[0], np.cumsum(sz)]).astype(np.int64)
         self.bnd_pos = [pos[f.bnd].astype(np.intp) for f in self.fronts]
         # first front of each front's subtree (postorder: the subtree is a range)
         self.first = np.arange(len(self.fronts))
@@ -234,8 +238,7 @@ class Symbolic:
     @property
     def factor_entries(self) -> int:
         """Stored factor entries (packed own triangle + bnd x own per front)."""
-        return int(sum(f.own.size * (f.own.size + 1) // 2 + f.bnd.size * f.own.size
-                       for f in self.fronts))
+        return int(self.factor_offset[-1])
 
     @property
     def max_front(self) -> int:
@@ -294,6 +297,10 @@ class MultifrontalFactor:
         self.symbolic = symbolic
         self.threads = max(1, int(threads))
         fronts = symbolic.fronts
+        # one buffer for the whole factor, allocated here (the main thread):
+        # blocks written by worker threads into per-thread malloc arenas made
+        # the solves ~20 % slower
+        self.buf = np.empty(int(symbolic.factor_offset[-1]))
         self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
         self._tri: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
@@ -360,24 +367,33 @@ class MultifrontalFactor:
             i, j = np.tril_indices(s)
             order = np.lexsort((i, j))  # column-major packed lower ('L' of dtpsv)
             tri = self._tri[s] = (i[order], j[order])
-        self.M[fid] = Fr[tri[0] + tri[1] * nf]  # packed lower triangle
+        o = int(self.symbolic.factor_offset[fid])
+        M = self.M[fid] = self.buf[o:o + s * (s + 1) // 2]
+        M[:] = Fr[tri[0] + tri[1] * nf]  # packed lower triangle
         if b:
             lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
             lp.syrk_lower(F, s, b, (s, 0), nu, -1.0, 1.0)         # F22 - G_u G_u^T
             lp.syrk_lower(F, s, b, (s, nu), npp, 1.0, 1.0)        #     + G_p G_p^T
-            L21 = np.array(F[s:, :s], order="F")
-            L21[:, nu:] *= -1.0                                   # L21 = G J
+            o += s * (s + 1) // 2
+            L21 = self.buf[o:o + b * s].reshape((b, s), order="F")
+            L21[:, :nu] = F[s:, :nu]
+            np.negative(F[s:, nu:s], out=L21[:, nu:])             # L21 = G J
             self.L21[fid] = L21
             updates[fid] = F[s:, s:]
 
     @property
     def nbytes(self) -> int:
-        return int(sum(m.nbytes for m in self.M if m is not None)
-                   + sum(x.nbytes for x in self.L21 if x is not None))
+        return int(self.buf.nbytes)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x = A^-1 b (forward substitution, J, backward substitution), in
-        elimination order so that every front's own unknowns are a slice."""
+        elimination order so that every front's own unknowns are a slice.
+        BLAS single-threaded: the products are matrix-vector, where OpenBLAS's
+        threads cost more than they bring."""
+        with _blas_single_thread():
+            return self._solve(b)
+
+    def _solve(self, b: np.ndarray) -> np.ndarray:
         sym = self.symbolic
         y = np.asarray(b, dtype=np.float64)[sym.order]
         M, L21s = self.M, self.L21
