@@ -110,6 +110,15 @@ def _runs(m: np.ndarray) -> list[tuple[int, int, int]]:
     return [(int(a), int(m[a]), int(e - a)) for a, e in zip(starts, ends)]
 
 
+def _packed_lower(s: int, ld: int) -> np.ndarray:
+    """Flat Fortran-order indices (leading dimension ``ld``) of the lower
+    triangle of an s x s block, column by column: LAPACK's packed 'L' order."""
+    lengths = s - np.arange(s)
+    starts = np.arange(s) * (ld + 1)  # the diagonal entries
+    first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    return np.repeat(starts - first, lengths) + np.arange(s * (s + 1) // 2)
+
+
 def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """Positions in a CSR matrix's data of all entries of ``rows``."""
     starts = indptr[rows]
@@ -131,7 +140,9 @@ class Symbolic:
         indices = pattern.indices.astype(np.int64)
         self.n = n
         self.n_u = dofs.n_u
-        self.indptr, self.indices = pattern.indptr.copy(), pattern.indices.copy()
+        # references, not copies: PoroSystem.matrix() hands out the same pattern
+        # arrays every day, so matches() is mostly an identity check
+        self.indptr, self.indices = pattern.indptr, pattern.indices
 
         boxes = _box_tree(n_i, n_j, leaf)
         # the unknowns of each box's nodes; an unknown of several nodes (the
@@ -232,6 +243,8 @@ class Symbolic:
         self.flops = s_ ** 3 / 3 + s_ ** 2 * b_ + s_ * b_ ** 2  # dense elimination work per front
 
     def matches(self, A) -> bool:
+        if A.indptr is self.indptr and A.indices is self.indices:
+            return True
         return (A.indptr.size == self.indptr.size and A.indices.size == self.indices.size
                 and np.array_equal(A.indptr, self.indptr) and np.array_equal(A.indices, self.indices))
 
@@ -302,7 +315,6 @@ class MultifrontalFactor:
         # the solves ~20 % slower
         self.buf = np.empty(int(symbolic.factor_offset[-1]))
         self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
-        self._tri: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
         updates: dict[int, np.ndarray] = {}
         data = np.ascontiguousarray(A.data, dtype=np.float64)
@@ -322,17 +334,14 @@ class MultifrontalFactor:
                         fut.result()
                 for f in tops:
                     self._eliminate(f, data, updates)
-        self._tri = {}
         if updates:
             raise RuntimeError("multifrontal: update matrices left over")  # pragma: no cover
 
     def lower(self, fid: int) -> np.ndarray:
         """The dense lower-triangular own x own factor block of front ``fid``."""
         s = self.symbolic.fronts[fid].own.size
-        out = np.zeros((s, s))
-        i, j = np.tril_indices(s)
-        order = np.lexsort((i, j))
-        out[i[order], j[order]] = self.M[fid]
+        out = np.zeros((s, s), order="F")
+        out.reshape(-1, order="F")[_packed_lower(s, s)] = self.M[fid]
         return out
 
     def _eliminate(self, fid: int, data: np.ndarray, updates: dict) -> None:
@@ -362,14 +371,9 @@ class MultifrontalFactor:
             raise FactorisationError(
                 f"front {fid} ({s} unknowns): leading minor {info} not definite "
                 "(the matrix is not quasi-definite)")
-        tri = self._tri.get(s)
-        if tri is None:
-            i, j = np.tril_indices(s)
-            order = np.lexsort((i, j))  # column-major packed lower ('L' of dtpsv)
-            tri = self._tri[s] = (i[order], j[order])
         o = int(self.symbolic.factor_offset[fid])
         M = self.M[fid] = self.buf[o:o + s * (s + 1) // 2]
-        M[:] = Fr[tri[0] + tri[1] * nf]  # packed lower triangle
+        M[:] = Fr[_packed_lower(s, nf)]  # column-major packed lower ('L' of dtpsv)
         if b:
             lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
             lp.syrk_lower(F, s, b, (s, 0), nu, -1.0, 1.0)         # F22 - G_u G_u^T
