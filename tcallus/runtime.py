@@ -76,6 +76,12 @@ def current_arch() -> str | None:
     return _state["arch"]
 
 
+def requested_threads() -> int | None:
+    """The ``threads`` given to :func:`init` (None: not set, Taichi uses all cores)."""
+    t = _state["threads"]
+    return int(t) if t else None
+
+
 def cpu_threads() -> int:
     """CPU threads the solvers may use: the ``threads`` given to :func:`init`,
     else the cores available to this process."""

@@ -199,13 +199,19 @@ class PoroSystem:
         vals = np.concatenate([self.K.data, -self.Q.data, -C.data])
         if self._full is None:
             nK, nQ = self.K.nnz, self.Q.nnz
+            if nK + nQ + C.nnz >= 2 ** 31 - 1:  # pragma: no cover - > 2e9 entries
+                raise ValueError("step matrix too large for 32-bit entry codes")
             code = lambda B, off: sp.csr_matrix(  # noqa: E731
-                (np.arange(off + 1, off + B.nnz + 1, dtype=np.float64), B.indices, B.indptr),
+                (np.arange(off + 1, off + B.nnz + 1, dtype=np.int32), B.indices, B.indptr),
                 shape=B.shape)
             Kc, Qc, Cc = code(self.K, 0), code(self.Q, nK), code(C, nK + nQ)
-            full = sp.bmat([[Kc, Qc], [Qc.T, Cc]], format="csr")
+            full = sp.bmat([[Kc, Qc], [Qc.T, Cc]], format="csr", dtype=np.int32)
+            del Kc, Qc, Cc
             full.sort_indices()
-            self._full = (full.data.astype(np.int64) - 1, full.indices, full.indptr, full.shape)
+            src = full.data
+            src -= 1
+            self._full = (src, full.indices, full.indptr, full.shape)
+            del full
         src, indices, indptr, shape = self._full
         return sp.csr_matrix((vals[src], indices, indptr), shape=shape)
 

@@ -383,7 +383,9 @@ class MultifrontalFactor:
             L21[:, :nu] = F[s:, :nu]
             np.negative(F[s:, nu:s], out=L21[:, nu:])             # L21 = G J
             self.L21[fid] = L21
-            updates[fid] = F[s:, s:]
+            # a copy, so that the front (nf^2) is freed now rather than when
+            # the parent takes the update (b^2): it bounds the pending memory
+            updates[fid] = np.array(F[s:, s:], order="F")
 
     @property
     def nbytes(self) -> int:

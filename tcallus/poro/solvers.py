@@ -90,7 +90,10 @@ class DirectSolver(StepSolver):
     dense fronts on the grid's nested-dissection tree
     (:mod:`tcallus.poro.multifrontal`): no pivoting (the matrix is symmetric
     quasi-definite), one triangle stored, dense work in BLAS-3, independent
-    subtrees on ``threads`` threads (default: :func:`tcallus.runtime.cpu_threads`).
+    subtrees on ``threads`` threads (default: the ``threads`` the runtime was
+    initialised with, e.g. ``tcallus run --threads 2``, else one: on the 2-core
+    development machine two tree threads made the factorisation ~1.2x faster
+    but the whole day no faster, for ~45 MB more peak memory at L2).
     ``method="superlu"``: SuperLU (scipy) in the same nested-dissection order
     without pivoting; stores L and U.
 
@@ -160,7 +163,7 @@ class DirectSolver(StepSolver):
         self._factor_colamd()
 
     def _factor_multifrontal(self, system):
-        from ..runtime import cpu_threads
+        from ..runtime import requested_threads
         from .multifrontal import MultifrontalFactor, Symbolic
 
         if (self._symbolic is None or self._symbolic_key != id(system)
@@ -171,7 +174,7 @@ class DirectSolver(StepSolver):
             self.stats["analysis_s"] = self.stats.get("analysis_s", 0.0) + time.perf_counter() - t0
         self._perm = None
         self._mf = MultifrontalFactor(self._symbolic, self._A,
-                                      threads=self.threads or cpu_threads())
+                                      threads=self.threads or requested_threads() or 1)
 
     def _factor_superlu_nd(self, system):
         from .ordering import dof_nested_dissection
