@@ -49,7 +49,6 @@ import json  # noqa: E402
 import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -61,50 +60,11 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
-from bench.memory import rss_mb as _rss_mb, hwm_mb as _hwm_mb  # noqa: E402
+from bench.memory import PeakMemory  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, setup, rel_diff  # noqa: E402
 
 CASES = ("scipy-splu", "direct", "mg-gmres", "auto")
 WARM = ("zero", "previous", "extrapolated", "projected")
-
-
-# --------------------------------------------------------------------- memory
-
-
-
-
-class PeakRSS:
-    """Peak resident-set growth (MB) of a block: a thread sampling
-    /proc/self/statm, and VmHWM reset at entry where /proc/self/clear_refs
-    allows (it also sees peaks while C code holds the GIL)."""
-
-    def __enter__(self):
-        gc.collect()
-        try:
-            with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")
-            self._hwm = True
-        except OSError:
-            self._hwm = False
-        self.start = _rss_mb()
-        self.peak = self.start
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-        return self
-
-    def _run(self):
-        while not self._stop.wait(0.005):
-            self.peak = max(self.peak, _rss_mb())
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._t.join()
-        peak = max(self.peak, _rss_mb())
-        if self._hwm:
-            peak = max(peak, _hwm_mb())
-        self.mb = peak - self.start
-        return False
 
 
 def _uptime() -> str:
@@ -129,7 +89,7 @@ def run_splu(case) -> tuple[dict, list]:
 
     times, forces = _history()
     dt = float(times[0])
-    with PeakRSS() as mem:
+    with PeakMemory(trace=False, interval=0.005) as mem:
         t0 = time.perf_counter()
         system = PoroSystem(case.grid, case.bc)
         system.set_materials(case.materials)
@@ -145,7 +105,7 @@ def run_splu(case) -> tuple[dict, list]:
         t3 = time.perf_counter()
         lu_nnz = int(lu.L.nnz + lu.U.nnz)
         del lu
-    return dict(assembly_s=t1 - t0, setup_s=t2 - t1, solve_s=t3 - t2, rss_mb=mem.mb,
+    return dict(assembly_s=t1 - t0, setup_s=t2 - t1, solve_s=t3 - t2, rss_mb=mem.rss_mb,
                 its=[0] * len(forces), lu_nnz=lu_nnz), states
 
 
@@ -165,7 +125,7 @@ def run_model(case, name: str, **options) -> tuple[dict, list, object]:
     from tcallus.poro.ramp import PoroelasticModel
 
     times, forces = _history()
-    with PeakRSS() as mem:
+    with PeakMemory(trace=False, interval=0.005) as mem:
         t0 = time.perf_counter()
         solver = make(name, **options)
         model = PoroelasticModel(case.grid, case.bc, case.materials, solver=solver)
@@ -174,7 +134,7 @@ def run_model(case, name: str, **options) -> tuple[dict, list, object]:
         t2 = time.perf_counter()
     st = solver.stats
     row = dict(assembly_s=t1 - t0, setup_s=st["setup_s"], solve_s=(t2 - t1) - st["setup_s"],
-               rss_mb=mem.mb, its=[int(i) for i in res.iterations])
+               rss_mb=mem.rss_mb, its=[int(i) for i in res.iterations])
     inner = getattr(solver, "inner", None) or solver
     row["chosen"] = inner.name
     if getattr(inner, "timings", None):

@@ -43,9 +43,7 @@ import platform  # noqa: E402
 import shutil  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
-import threading  # noqa: E402
 import time  # noqa: E402
-import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 _ROOT = Path(__file__).resolve().parent.parent
@@ -56,7 +54,7 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
-from bench.memory import rss_mb as _rss_mb, hwm_mb as _hwm_mb, available_mb as _available_mb  # noqa: E402
+from bench.memory import PeakMemory, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff  # noqa: E402,F401
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pypardiso", "taichi-ldlt", "jacobi-cg")
@@ -68,71 +66,6 @@ DEFAULT_GROWTH = 8.0
 class BudgetExceeded(RuntimeError):
     pass
 
-
-# --------------------------------------------------------------------- memory
-
-
-
-
-
-
-class PeakMemory:
-    """Peak memory growth of a block (MB).
-
-    ``rss_mb``: peak resident set size minus the RSS at entry. It comes from
-    the kernel's high-water mark VmHWM, reset at entry through
-    /proc/self/clear_refs: exact, and it sees peaks inside C routines that
-    hold the GIL. Where that reset is not allowed, a thread samples
-    /proc/self/statm every ``interval`` s instead (``sampled`` is then True).
-    (The sampler is only the fallback: on the loaded 2-vCPU machine a
-    jacobi-cg run looked 10-40 % slower with it, within noise but not
-    worth the doubt.) It covers native allocations (SuperLU, Eigen, Taichi).
-    ``py_mb``: tracemalloc peak of Python/numpy allocations (``None`` when
-    tracemalloc is off).
-    """
-
-    def __init__(self, trace: bool = True, interval: float = 0.02):
-        self.trace = trace
-        self.interval = interval
-
-    def __enter__(self):
-        gc.collect()
-        try:
-            with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")
-            self._hwm_ok = True
-        except OSError:
-            self._hwm_ok = False
-        self.start = _rss_mb()
-        self.peak = self.start
-        self.sampled = not self._hwm_ok
-        self._stop = threading.Event()
-        self._thread = None
-        if self.sampled:
-            self._thread = threading.Thread(target=self._sample, daemon=True)
-            self._thread.start()
-        if self.trace:
-            tracemalloc.start()
-            tracemalloc.reset_peak()
-        return self
-
-    def _sample(self):
-        while not self._stop.wait(self.interval):
-            self.peak = max(self.peak, _rss_mb())
-
-    def __exit__(self, *exc):
-        self.py_mb = None
-        if self.trace:
-            self.py_mb = tracemalloc.get_traced_memory()[1] / 2 ** 20
-            tracemalloc.stop()
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-        peak = max(self.peak, _rss_mb())
-        if self._hwm_ok:
-            peak = max(peak, _hwm_mb())
-        self.rss_mb = peak - self.start
-        return False
 
 
 # -------------------------------------------------------------------- solvers
