@@ -49,7 +49,9 @@ def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
                    help="override one config key (repeatable)")
     if compute:
         p.add_argument("--arch", default=None, help="Taichi backend: cpu, cuda, vulkan, metal, opengl, gpu")
-        p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+        p.add_argument("--threads", type=int, default=None,
+                       help="CPU threads of the Taichi kernels and of the direct solver's "
+                            "elimination tree (default: all cores for Taichi, one for the tree)")
         p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
         p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
 
