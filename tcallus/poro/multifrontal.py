@@ -188,18 +188,19 @@ class Symbolic:
         self.pos = pos
 
         loc = np.full(n, -1, dtype=np.int64)
+        order = np.argsort(pos)  # position -> unknown
+        row_count = np.diff(indptr)
         self.fronts: list[Front] = []
         for f, (own, kids) in enumerate(zip(owns, (k for _, k in fronts_src))):
             last = pos[own].max()
             p = _row_positions(indptr, own)
-            cand = [indices[p]] + [self.fronts[c].bnd for c in kids]
-            cand = np.unique(np.concatenate(cand))
-            cand = cand[pos[cand] > last]
-            bnd = cand[np.argsort(pos[cand])]
+            # later unknowns coupled to the front, by elimination position
+            cand = pos[np.concatenate([indices[p]] + [self.fronts[c].bnd for c in kids])]
+            bnd = order[np.unique(cand[cand > last])]
             idx = np.concatenate([own, bnd])
             nf = idx.size
             loc[idx] = np.arange(nf)
-            rows = np.repeat(np.arange(own.size), np.diff(indptr)[own])
+            rows = np.repeat(np.arange(own.size), row_count[own])
             cols = loc[indices[p]]
             # the front is used through its lower triangle only (Fortran order,
             # row >= col): entries of descendants' columns came in through the
@@ -224,7 +225,7 @@ class Symbolic:
         self.sign = np.ones(n)
         self.sign[dofs.n_u:] = -1.0
         # the solves work in elimination order: own unknowns are a slice there
-        self.order = np.argsort(pos)             # position -> unknown
+        self.order = order
         self.sign_pos = self.sign[self.order]
         self.own_start = [int(pos[f.own[0]]) for f in self.fronts]
         self.own_size = [int(f.own.size) for f in self.fronts]
