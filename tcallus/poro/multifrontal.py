@@ -28,11 +28,14 @@ structured node grid (George 1973; Duff & Reid 1983):
 
 Why not SuperLU (the ``superlu`` method of :class:`DirectSolver`): SuperLU
 stores L and U of the symmetric matrix and runs its own dense kernels; the
-signed Cholesky stores one triangle and runs its dense work in BLAS-3 (matrix
-products of whole fronts), which multithreaded BLAS speeds up. The top
-fronts (the longest separators) carry most of the flops of a 2-D nested
-dissection, so those get ``threads`` BLAS threads (threadpoolctl), the many
-small fronts one.
+signed Cholesky stores one packed triangle and runs its dense work in BLAS-3
+(measured on the callus: half the factor memory, 1.4x / 1.9x faster
+factorisation at L2 / L3). The BLAS and LAPACK calls go through scipy's
+Cython pointers without the GIL (:mod:`tcallus.poro._lapack`), so
+independent subtrees can be eliminated on several threads; BLAS itself runs
+single-threaded (threadpoolctl). On the 2-core development machine two tree
+threads gave ~1.2x on the factorisation but nothing on a whole day, so the
+default is one.
 """
 from __future__ import annotations
 
@@ -311,9 +314,8 @@ class MultifrontalFactor:
         self.symbolic = symbolic
         self.threads = max(1, int(threads))
         fronts = symbolic.fronts
-        # one buffer for the whole factor, allocated here (the main thread):
-        # blocks written by worker threads into per-thread malloc arenas made
-        # the solves ~20 % slower
+        # one buffer for the whole factor, front after front: one allocation,
+        # streamed in order by the solves
         self.buf = np.empty(int(symbolic.factor_offset[-1]))
         self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
         self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
