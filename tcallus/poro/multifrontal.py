@@ -30,12 +30,12 @@ Why not SuperLU (the ``superlu`` method of :class:`DirectSolver`): SuperLU
 stores L and U of the symmetric matrix and runs its own dense kernels; the
 signed Cholesky stores one packed triangle and runs its dense work in BLAS-3
 (measured on the callus, bench/solver.py: half the factor memory, a day of
-factorisation + 10 solves 1.4x / 1.9x faster at L2 / L3). The BLAS and
-LAPACK calls go through scipy's Cython pointers without the GIL (:mod:`tcallus.poro._lapack`), so
-independent subtrees can be eliminated on several threads; BLAS itself runs
-single-threaded (threadpoolctl). On the 2-core development machine two tree
-threads gave ~1.2x on the factorisation but nothing on a whole day, so the
-default is one.
+factorisation + 10 solves 1.4x / 1.9x faster at L2 / L3). The BLAS and LAPACK
+calls go through scipy's Cython pointers without the GIL
+(:mod:`tcallus.poro._lapack`), so independent subtrees can be eliminated on
+several threads; BLAS itself runs single-threaded (threadpoolctl). On the
+2-core development machine two tree threads gave ~1.2x on the factorisation
+but nothing on a whole day, so the default is one.
 """
 from __future__ import annotations
 
