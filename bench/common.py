@@ -103,3 +103,23 @@ def rel_diff(states, ref, n_u: int) -> float:
             if d > 0:
                 worst = max(worst, float(np.abs(x[sl] - y[sl]).max() / d))
     return worst
+
+
+def splu_day(system, dt: float, unit, forces, **splu_options):
+    """scipy ``splu`` of the step matrix, factorised once and reused for the
+    ramp: the benchmarks' baseline. Returns (lu, A, states, factor s, solve s);
+    the factor time includes ``matrix(dt).tocsc()``."""
+    import time
+
+    import scipy.sparse.linalg as spla
+
+    t0 = time.perf_counter()
+    A = system.matrix(dt).tocsc()
+    lu = spla.splu(A, **splu_options)
+    t1 = time.perf_counter()
+    x = np.zeros(system.n)
+    states = []
+    for F in forces:
+        x = lu.solve(system.rhs(F * unit, x))
+        states.append(x)
+    return lu, A, states, t1 - t0, time.perf_counter() - t1

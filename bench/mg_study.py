@@ -58,10 +58,9 @@ if str(_ROOT) not in sys.path:
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
-import scipy.sparse.linalg as spla  # noqa: E402
 
 from bench.memory import PeakMemory  # noqa: E402
-from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, setup, rel_diff  # noqa: E402
+from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, setup, rel_diff, splu_day  # noqa: E402
 
 CASES = ("scipy-splu", "direct", "mg-gmres", "auto")
 WARM = ("zero", "previous", "extrapolated", "projected")
@@ -95,17 +94,10 @@ def run_splu(case) -> tuple[dict, list]:
         system.set_materials(case.materials)
         unit = traction_load_vector(case.grid, case.bc, system.dofs, 1.0)
         t1 = time.perf_counter()
-        lu = spla.splu(system.matrix(dt).tocsc())
-        t2 = time.perf_counter()
-        x = np.zeros(system.n)
-        states = []
-        for F in forces:
-            x = lu.solve(system.rhs(F * unit, x))
-            states.append(x)
-        t3 = time.perf_counter()
+        lu, _, states, t_fac, t_sol = splu_day(system, dt, unit, forces)
         lu_nnz = int(lu.L.nnz + lu.U.nnz)
         del lu
-    return dict(assembly_s=t1 - t0, setup_s=t2 - t1, solve_s=t3 - t2, rss_mb=mem.rss_mb,
+    return dict(assembly_s=t1 - t0, setup_s=t_fac, solve_s=t_sol, rss_mb=mem.rss_mb,
                 its=[0] * len(forces), lu_nnz=lu_nnz), states
 
 

@@ -52,10 +52,9 @@ if str(_ROOT) not in sys.path:
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
-import scipy.sparse.linalg as spla  # noqa: E402
 
 from bench.memory import PeakMemory, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
-from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff  # noqa: E402,F401
+from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff, splu_day  # noqa: E402,F401
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pypardiso", "taichi-ldlt", "jacobi-cg")
 #: assumed growth of a case's time per refinement level (4x unknowns) when
@@ -171,25 +170,15 @@ def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4, repeat: int =
         for k in range(repeat):  # the median of ``repeat`` days; memory of the first
             gc.collect()
             with PeakMemory(trace) as m:
-                t0 = time.perf_counter()
-                A = system.matrix(dt).tocsc()
-                lu = spla.splu(A, **kw)
-                t1 = time.perf_counter()
-                x = np.zeros(system.n)
-                states = []
-                for F in forces:
-                    x = lu.solve(system.rhs(F * unit, x))
-                    states.append(x)
-                t2 = time.perf_counter()
+                lu, A, states, t_fac, t_sol = splu_day(system, dt, unit, forces, **kw)
             if k == 0:
                 mem = m
-            timings.append((t2 - t0, t1 - t0, t2 - t1))
+            timings.append((t_fac + t_sol, t_fac, t_sol))
             if k < repeat - 1:
                 del lu, A
         timings.sort()
-        _, su, so = timings[len(timings) // 2]
-        t0, t1, t2 = 0.0, su, su + so
-        out[name] = {"setup_s": t1 - t0, "solve_s": t2 - t1, "total_s": t2 - t0,
+        total, su, so = timings[len(timings) // 2]
+        out[name] = {"setup_s": su, "solve_s": so, "total_s": total,
                      "rss_mb": mem.rss_mb, "py_mb": mem.py_mb, "states": states,
                      "lu_nnz": int(lu.L.nnz + lu.U.nnz)}
         out["nnz"] = int(A.nnz)
