@@ -25,21 +25,33 @@ class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt or belongs to another configuration."""
 
 
-def save_checkpoint(folder: Path, state: HealingState, config_hash: str) -> Path:
-    path = Path(folder) / CHECKPOINT
-    path.parent.mkdir(parents=True, exist_ok=True)
+def checkpoint_arrays(state: HealingState, config_hash: str) -> dict:
+    """The arrays of a checkpoint of ``state``: copies, so that they can be
+    written while the next day changes the state."""
     arrays = {f"history_{k}": v for k, v in state.history.state_dict().items()}
     arrays.update(
-        format_version=np.array(FORMAT_VERSION), day=np.array(state.day), cells=state.cells,
-        ifs_log=np.asarray(state.ifs_log, dtype=float),
-        fraction_log=np.asarray(state.fraction_log, dtype=float).reshape(len(state.fraction_log), -1),
+        format_version=np.array(FORMAT_VERSION), day=np.array(state.day),
+        cells=np.array(state.cells, dtype=float),
+        ifs_log=np.asarray(state.ifs_log, dtype=float).copy(),
+        fraction_log=np.asarray(state.fraction_log, dtype=float).reshape(len(state.fraction_log), -1).copy(),
         bridged_day=np.array(-1 if state.bridged_day is None else state.bridged_day),
         config_hash=np.array(config_hash),
     )
+    return arrays
+
+
+def write_checkpoint(folder: Path, arrays: dict) -> Path:
+    """Write :func:`checkpoint_arrays` output atomically."""
+    path = Path(folder) / CHECKPOINT
+    path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
     return path
+
+
+def save_checkpoint(folder: Path, state: HealingState, config_hash: str) -> Path:
+    return write_checkpoint(folder, checkpoint_arrays(state, config_hash))
 
 
 def checkpoint_config_hash(folder: Path) -> str:

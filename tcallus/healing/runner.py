@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from .checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
 from .output import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
                      write_pvd, write_summary)
 from .simulation import HealingSimulation
@@ -71,18 +71,72 @@ class Progress:
             self.bar.close()
 
 
-class CheckpointWriter:
-    """Saves the state after each day; must observe after the writers."""
+class DayWriter:
+    """Writes each finished day's fields (npz, vtu) and then its checkpoint.
 
-    def __init__(self, folder: Path, config_hash: str):
+    ``background=True``: on one worker thread while the next day is computed
+    (at most one day in flight; compression and file writing overlap the
+    solver). The checkpoint of a day is still written after its fields, so
+    the last checkpoint in the folder always names a day whose files are
+    complete, and a killed run resumes from it as before. An error of the
+    worker (a full disk) is raised in the main loop at the next day, or at
+    :meth:`finish` / :meth:`close`. ``last_day``: the last day whose
+    checkpoint is on disk.
+    """
+
+    def __init__(self, fields: FieldWriter, folder: Path, config_hash: str, background: bool):
+        self.fields = fields
         self.folder = Path(folder)
         self.hash = config_hash
-
         self.last_day = None
+        self._future = None
+        self._pool = None
+        if background:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="tcallus-writer")
 
     def on_day(self, sim, result) -> None:
-        save_checkpoint(self.folder, result.state, self.hash)
-        self.last_day = result.day
+        self._wait()
+        write_fields = self.fields.wants(result.day)
+        self.fields._last = (sim, result)
+        arrays = checkpoint_arrays(result.state, self.hash)  # a snapshot, taken now
+
+        def job():
+            if write_fields:
+                self.fields.write(sim, result)
+            write_checkpoint(self.folder, arrays)
+            self.last_day = result.day
+
+        if self._pool is None:
+            job()
+        else:
+            self._future = self._pool.submit(job)
+
+    def _wait(self) -> None:
+        fut, self._future = self._future, None
+        if fut is not None:
+            fut.result()
+
+    def finish(self) -> None:
+        """After the last day: wait for it, write its fields if ``every`` skipped them."""
+        self._wait()
+        self.fields.finish()
+
+    def close(self, raise_errors: bool = True) -> None:
+        """Wait for the day in flight (so that it is saved) and stop the worker;
+        ``raise_errors=False`` (another error is on its way): only log the
+        worker's error."""
+        try:
+            self._wait()
+        except Exception as exc:
+            if raise_errors:
+                raise
+            log.error("writing the last day's files failed: %s", exc)
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+                self._pool = None
 
 
 def write_figures(folder: Path, sim: HealingSimulation, label: str) -> None:
@@ -154,7 +208,10 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
     hist = HistoryWriter(out / "history.csv")
     fw = FieldWriter(out, every=config.output.fields_every, vtk=config.output.vtk,
                      always_days=config.output.map_days)
-    ck = CheckpointWriter(out, config.hash())
+    from ..runtime import cpu_threads
+
+    # on a worker thread unless the run was given one thread (--threads 1)
+    ck = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
     prog = Progress(config.model.max_days, label=label, quiet=quiet,
                     initial=0 if state is None else state.day + 1)
     t0 = time.perf_counter()
@@ -164,8 +221,13 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
             log.info("run already complete at day %d", state.day)
         else:
             try:
-                state = sim.run([hist, fw, ck, prog], state=state)
-                fw.finish()
+                try:
+                    state = sim.run([hist, ck, prog], state=state)
+                    ck.finish()
+                except BaseException:
+                    ck.close(raise_errors=False)  # save the day in flight, keep this error
+                    raise
+                ck.close()
             except OSError as exc:
                 last = ck.last_day if ck.last_day is not None else (None if state is None else state.day)
                 raise RunIOError(
