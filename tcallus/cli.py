@@ -50,8 +50,9 @@ def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
     if compute:
         p.add_argument("--arch", default=None, help="Taichi backend: cpu, cuda, vulkan, metal, opengl, gpu")
         p.add_argument("--threads", type=int, default=None,
-                       help="CPU threads of the Taichi kernels and of the direct solver's "
-                            "elimination tree (default: all cores for Taichi, one for the tree)")
+                       help="CPU threads of the Taichi kernels, processes of the direct "
+                            "solver's elimination tree, and (1) no background writer (default: "
+                            "all cores; the tree from 20,000 unknowns, i.e. level >= 1)")
         p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
         p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
 

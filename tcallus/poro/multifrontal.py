@@ -33,9 +33,10 @@ signed Cholesky stores one packed triangle and runs its dense work in BLAS-3
 factorisation + 10 solves 1.4x / 1.9x faster at L2 / L3). The BLAS and LAPACK
 calls go through scipy's Cython pointers without the GIL
 (:mod:`tcallus.poro._lapack`), so independent subtrees can be eliminated on
-several threads; BLAS itself runs single-threaded (threadpoolctl). On the
-2-core development machine two tree threads gave ~1.2x on the factorisation
-but nothing on a whole day, so the default is one.
+several threads; BLAS itself runs single-threaded (threadpoolctl). Threads
+gained ~1.0-1.2x on the factorisation on the 2-core machine (the per-front
+Python work holds the GIL); worker processes (``team``,
+:mod:`tcallus.poro.mf_team`) gain 1.6x and are what the direct solver uses.
 """
 from __future__ import annotations
 
@@ -308,19 +309,28 @@ class MultifrontalFactor:
     (the dense kernels release the GIL); BLAS itself runs single-threaded.
     """
 
-    def __init__(self, symbolic: Symbolic, A, threads: int = 1):
+    def __init__(self, symbolic: Symbolic, A, threads: int = 1, team=None):
         if not symbolic.matches(A):
             raise ValueError("multifrontal: the matrix pattern differs from the symbolic analysis")
         self.symbolic = symbolic
         self.threads = max(1, int(threads))
+        self.team = team
         fronts = symbolic.fronts
+        self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
+        self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
+        data = np.ascontiguousarray(A.data, dtype=np.float64)
+        if team is not None:
+            # the team's shared buffer: valid until the team's next factorisation;
+            # holding its SharedMemory keeps it mapped after the team is closed
+            self.buf = team.shared.arrays["buf"]
+            self._shm = team.shared.blocks["buf"]
+            with _blas_single_thread():
+                team.factor(self, data)
+            return
         # one buffer for the whole factor, front after front: one allocation,
         # streamed in order by the solves
         self.buf = np.empty(int(symbolic.factor_offset[-1]))
-        self.M: list[np.ndarray | None] = [None] * len(fronts)    # packed lower own x own
-        self.L21: list[np.ndarray | None] = [None] * len(fronts)  # bnd x own
         updates: dict[int, np.ndarray] = {}
-        data = np.ascontiguousarray(A.data, dtype=np.float64)
         with _blas_single_thread():
             if self.threads == 1:
                 for f in range(len(fronts)):
@@ -400,6 +410,8 @@ class MultifrontalFactor:
         BLAS single-threaded: the products are matrix-vector, where OpenBLAS's
         threads cost more than they bring."""
         with _blas_single_thread():
+            if self.team is not None:
+                return self.team.solve(self, b)
             return self._solve(b)
 
     def _solve(self, b: np.ndarray) -> np.ndarray:

@@ -89,11 +89,15 @@ class DirectSolver(StepSolver):
     ``method="multifrontal"`` (default): signed-Cholesky ``A = L J L^T`` with
     dense fronts on the grid's nested-dissection tree
     (:mod:`tcallus.poro.multifrontal`): no pivoting (the matrix is symmetric
-    quasi-definite), one triangle stored, dense work in BLAS-3, independent
-    subtrees on ``threads`` threads (default: the ``threads`` the runtime was
-    initialised with, e.g. ``tcallus run --threads 2``, else one: on the 2-core
-    development machine two tree threads made the factorisation ~1.2x faster
-    but the whole day no faster, for ~45 MB more peak memory at L2).
+    quasi-definite), one triangle stored, dense work in BLAS-3. Independent
+    subtrees go to ``threads`` processes (:mod:`tcallus.poro.mf_team`: this one
+    and worker processes sharing the factor in shared memory; threads gained
+    nothing, the per-front Python work holds the GIL). Default
+    (:meth:`tree_processes`): the runtime's ``threads`` (``--threads N``), else
+    all cores from :attr:`TEAM_MIN_UNKNOWNS` unknowns up, else one. Measured
+    on the 2-core machine at L2: factorisation 1.6x, 10 solves 1.4x on 2
+    processes; the factor is bitwise that of one process. If the workers
+    cannot start or die, the solver goes on in one process (logged).
     ``method="superlu"``: SuperLU (scipy) in the same nested-dissection order
     without pivoting; stores L and U.
 
@@ -126,6 +130,35 @@ class DirectSolver(StepSolver):
         self._mf = None
         self._lu = None
         self._perm = None
+        self._team = None
+        self._team_failed = False
+        self._team_closer = None
+
+    #: below this many unknowns the tree is factorised in one process by default
+    #: (L0, 7k unknowns: the processes' start ~0.7 s and per-solve hand-offs ~1 ms
+    #: outweigh the gain; L1, 29k: 1.3x per day on 2 processes)
+    TEAM_MIN_UNKNOWNS = 20_000
+    #: the solves go through the team from this many unknowns (L1: 1.05x, L2: 1.4x)
+    TEAM_SOLVE_MIN_UNKNOWNS = 50_000
+
+    def tree_processes(self, n: int) -> int:
+        """Processes that factorise the tree: ``threads`` if given, else the
+        runtime's ``threads`` (``--threads N``), else all cores for systems of
+        at least :attr:`TEAM_MIN_UNKNOWNS` unknowns, else one."""
+        from ..runtime import cpu_threads, requested_threads
+
+        if self.threads is not None:
+            return self.threads
+        req = requested_threads()
+        if req is not None:
+            return int(req)
+        return cpu_threads() if n >= self.TEAM_MIN_UNKNOWNS else 1
+
+    def close(self) -> None:
+        """Stop the worker processes, if any (also done at exit)."""
+        if self._team_closer is not None:
+            self._team_closer()
+        self._team = self._team_closer = None
 
     @property
     def active_method(self) -> str | None:
@@ -163,7 +196,6 @@ class DirectSolver(StepSolver):
         self._factor_colamd()
 
     def _factor_multifrontal(self, system):
-        from ..runtime import requested_threads
         from .multifrontal import MultifrontalFactor, Symbolic
 
         if (self._symbolic is None or self._symbolic_key != id(system)
@@ -173,8 +205,45 @@ class DirectSolver(StepSolver):
             self._symbolic_key = id(system)
             self.stats["analysis_s"] = self.stats.get("analysis_s", 0.0) + time.perf_counter() - t0
         self._perm = None
-        self._mf = MultifrontalFactor(self._symbolic, self._A,
-                                      threads=self.threads or requested_threads() or 1)
+        procs = self.tree_processes(self._A.shape[0])
+        team = self._team_for(self._symbolic, procs)
+        if team is not None:
+            from .mf_team import TeamError
+
+            try:
+                self._mf = MultifrontalFactor(self._symbolic, self._A, team=team)
+                if self._A.shape[0] < self.TEAM_SOLVE_MIN_UNKNOWNS:
+                    self._mf.team = None  # solves in this process, on the shared factor
+                return
+            except TeamError as exc:
+                log.warning("direct: the worker processes failed (%s); factorising in one "
+                            "process from now on", exc)
+                self.close()
+                self._team_failed = True
+        self._mf = MultifrontalFactor(self._symbolic, self._A, threads=1 if team else procs)
+
+    def _team_for(self, symbolic, procs: int):
+        """The worker-process team of this tree (started once), or None."""
+        if procs < 2 or self._team_failed:
+            return None
+        if self._team is not None and self._team.symbolic is symbolic \
+                and self._team.n_procs == procs:
+            return self._team
+        self.close()
+        import weakref
+
+        from .mf_team import SubtreeTeam
+
+        try:
+            team = SubtreeTeam(symbolic, procs)
+        except Exception as exc:  # no /dev/shm room, a daemonic process, no fork server
+            log.warning("direct: could not start %d worker processes (%s); factorising in "
+                        "one process", procs, exc)
+            self._team_failed = True
+            return None
+        self._team = team
+        self._team_closer = weakref.finalize(self, team.close)
+        return team
 
     def _factor_superlu_nd(self, system):
         from .ordering import dof_nested_dissection
@@ -198,6 +267,17 @@ class DirectSolver(StepSolver):
 
     def _apply(self, rhs):
         if self._mf is not None:
+            if self._mf.team is not None:
+                from .mf_team import TeamError
+
+                try:
+                    return self._mf.solve(rhs)
+                except TeamError as exc:  # a worker died: same factor, one process
+                    log.warning("direct: the worker processes failed (%s); solving in one "
+                                "process from now on", exc)
+                    self._mf.team = None
+                    self._team_failed = True
+                    self.close()
             return self._mf.solve(rhs)
         if self._perm is None:
             return self._lu.solve(rhs)

@@ -1,0 +1,114 @@
+"""The multifrontal factorisation and solves on worker processes
+(tcallus.poro.mf_team): the same factor bit for bit, the same solutions, a
+deterministic result, and a clean fallback when a worker dies."""
+import logging
+import os
+
+import numpy as np
+import pytest
+
+from bench.common import setup
+from tcallus.poro.assembly import PoroSystem
+from tcallus.poro.mf_team import SubtreeTeam
+from tcallus.poro.multifrontal import FactorisationError, MultifrontalFactor, Symbolic
+from tcallus.poro.solvers import DirectSolver
+
+
+@pytest.fixture(scope="module")
+def callus():
+    case = setup(0)
+    system = PoroSystem(case.grid, case.bc)
+    system.set_materials(case.materials)
+    A = system.matrix(0.05)
+    b = np.random.default_rng(3).standard_normal(system.n)
+    return system, A, b
+
+
+@pytest.fixture(scope="module")
+def sym(callus):
+    system, A, _ = callus
+    return Symbolic(system.grid, system.dofs, A, leaf=16)  # more fronts, more subtrees
+
+
+@pytest.mark.parametrize("procs", [2, 3])
+def test_team_factor_is_bitwise_the_serial_one_and_solves_agree(callus, sym, procs):
+    _, A, b = callus
+    serial = MultifrontalFactor(sym, A)
+    x_ref = serial.solve(b)
+    team = SubtreeTeam(sym, procs)
+    try:
+        assert len(team.procs) == procs - 1 and all(p.is_alive() for p in team.procs)
+        fac = MultifrontalFactor(sym, A, team=team)
+        np.testing.assert_array_equal(fac.buf, serial.buf)
+        x = fac.solve(b)
+        assert np.abs(x - x_ref).max() <= 1e-12 * np.abs(x_ref).max()
+        assert np.linalg.norm(A @ x - b) <= 1e-9 * np.linalg.norm(b)
+        np.testing.assert_array_equal(fac.solve(b), x)  # the same bits again
+        # a second factorisation in the same team (the next day) overwrites cleanly
+        A2 = A.copy()
+        A2.data = A2.data * 1.5
+        fac2 = MultifrontalFactor(sym, A2, team=team)
+        x2 = fac2.solve(b)
+        assert np.linalg.norm(A2 @ x2 - b) <= 1e-9 * np.linalg.norm(b)
+    finally:
+        names = list(team.shared.names.values())
+        team.close()
+    assert not any(os.path.exists(f"/dev/shm/{n}") for n in names)
+    assert not any(p.is_alive() for p in team.procs)
+
+
+def test_direct_solver_on_two_processes_matches_one(callus):
+    system, A, b = callus
+    one, two = DirectSolver(threads=1), DirectSolver(threads=2)
+    try:
+        one.prepare(system, 0.05)
+        two.prepare(system, 0.05)
+        assert one._team is None and two._team is not None
+        assert two.active_method == "multifrontal"
+        x1, x2 = one.solve(b), two.solve(b)
+        assert np.abs(x2 - x1).max() <= 1e-12 * np.abs(x1).max()
+    finally:
+        two.close()
+
+
+def test_a_dead_worker_falls_back_to_one_process(callus, caplog):
+    system, A, b = callus
+    s = DirectSolver(threads=2)
+    s.TEAM_SOLVE_MIN_UNKNOWNS = 0  # solves through the team, too
+    try:
+        s.prepare(system, 0.05)
+        x0 = s.solve(b)
+        team = s._team
+        team.procs[0].kill()
+        team.procs[0].join()
+        with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
+            x = s.solve(b)
+        assert "worker processes failed" in caplog.text
+        assert s._team is None and s._mf.team is None
+        np.testing.assert_allclose(x, x0, rtol=0, atol=1e-12 * np.abs(x0).max())
+        # the next day factorises in one process
+        s.prepare(system, 0.1)
+        assert s._team is None and s.active_method == "multifrontal"
+        xb = s.solve(b)
+        assert np.linalg.norm(system.matrix(0.1) @ xb - b) <= 1e-9 * np.linalg.norm(b)
+    finally:
+        s.close()
+
+
+def test_a_front_that_is_not_definite_in_a_worker_raises(callus, sym):
+    _, A, _ = callus
+    team = SubtreeTeam(sym, 2)
+    try:
+        # flip the sign of every displacement diagonal: the first front of
+        # every subtree (the workers' too) meets a negative pivot
+        bad = A.copy()
+        rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+        bad.data = A.data.copy()
+        bad.data[(rows == A.indices) & (rows < sym.n_u)] *= -1.0
+        with pytest.raises(FactorisationError):
+            MultifrontalFactor(sym, bad, team=team)
+        # the team is still usable
+        fac = MultifrontalFactor(sym, A, team=team)
+        assert np.all(np.isfinite(fac.buf))
+    finally:
+        team.close()
