@@ -7,7 +7,9 @@ direct solver's tree threads are fixed at init); the thread counts alternate
 (1, 2, 1, 2, ...) for ``--repeat`` rounds, so that the slow drifts of a shared
 machine's speed hit both alike. Prints, per level and thread count, the median
 over the rounds of each process's median seconds per day (warm-up day
-excluded) and the speed-up against the first thread count. Asserts nothing.
+excluded) and the speed-up against the first thread count (ratio of the
+medians, and the median of each round's own ratio, which a drift between
+rounds disturbs less). Asserts nothing.
 
 The machine's own ceiling for that speed-up (``--ceiling``, on by default):
 in each round, N one-thread processes run the same days *concurrently*
@@ -91,8 +93,9 @@ def main(argv=None):
         base = float(np.median(runs[a.threads[0]]))
         for t in a.threads:
             med = float(np.median(runs[t]))
+            paired = float(np.median(np.array(runs[a.threads[0]]) / np.array(runs[t])))
             r = {"level": L, "threads": t, "elements": elements, "s_per_day": med,
-                 "rounds": runs[t], "speedup": base / med}
+                 "rounds": runs[t], "speedup": base / med, "speedup_paired": paired}
             if ceiling is not None:
                 r.update(ceiling=ceiling, concurrent_rounds=conc,
                          of_ceiling=(r["speedup"] - 1) / (ceiling - 1) if ceiling > 1 else None)
@@ -100,7 +103,8 @@ def main(argv=None):
             extra = "" if ceiling is None else (
                 f"; machine ceiling for {n_conc} threads {ceiling:.2f}x")
             print(f"L{L} ({elements} elements) threads {t}: {med:.3f} s/day (median of "
-                  f"{len(runs[t])}), speed-up {r['speedup']:.2f}x{extra}", flush=True)
+                  f"{len(runs[t])}), speed-up {r['speedup']:.2f}x (median of the rounds' own "
+                  f"ratios {paired:.2f}x){extra}", flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=2)

@@ -37,7 +37,7 @@ def test_team_factor_is_bitwise_the_serial_one_and_solves_agree(callus, sym, pro
     x_ref = serial.solve(b)
     team = SubtreeTeam(sym, procs)
     try:
-        assert len(team.procs) == procs - 1 and all(p.is_alive() for p in team.procs)
+        assert len(team.procs) == procs - 1 and all(p.poll() is None for p in team.procs)
         fac = MultifrontalFactor(sym, A, team=team)
         np.testing.assert_array_equal(fac.buf, serial.buf)
         x = fac.solve(b)
@@ -52,9 +52,10 @@ def test_team_factor_is_bitwise_the_serial_one_and_solves_agree(callus, sym, pro
         assert np.linalg.norm(A2 @ x2 - b) <= 1e-9 * np.linalg.norm(b)
     finally:
         names = list(team.shared.names.values())
+        procs_ = list(team.procs)
         team.close()
     assert not any(os.path.exists(f"/dev/shm/{n}") for n in names)
-    assert not any(p.is_alive() for p in team.procs)
+    assert all(p.poll() is not None for p in procs_)  # the workers have exited
 
 
 def test_direct_solver_on_two_processes_matches_one(callus):
@@ -80,7 +81,7 @@ def test_a_dead_worker_falls_back_to_one_process(callus, caplog):
         x0 = s.solve(b)
         team = s._team
         team.procs[0].kill()
-        team.procs[0].join()
+        team.procs[0].wait()
         with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
             x = s.solve(b)
         assert "worker processes failed" in caplog.text

@@ -22,15 +22,15 @@ subtrees of the nested-dissection tree to worker processes:
   backward solve: the main process does the top fronts, then every process
   its subtrees (they only read the top unknowns).
 
-Workers are started once per (tree, process count) with the ``forkserver``
-(Linux) or ``spawn`` method: never ``fork`` of a process that runs Taichi's
-thread pool. Any failure of a worker raises :class:`TeamError`; the direct
-solver then goes on in one process.
+Workers are started once per (tree, process count) as fresh interpreters
+that connect back through an authenticated local socket (never ``fork`` of a
+process that runs Taichi's thread pool; never an import of the caller's main
+script, as ``multiprocessing``'s spawn does). Any failure of a worker raises
+:class:`TeamError`; the direct solver then goes on in one process.
 """
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 import os
 import pickle
 import traceback
@@ -65,6 +65,17 @@ def _assign(costs: list[float], n: int) -> list[list[int]]:
     return bins
 
 
+def _untrack(shm) -> None:
+    """A worker only attaches: its own resource tracker must not unlink the
+    block when the worker exits (CPython < 3.13 registers every attach)."""
+    try:
+        from multiprocessing import resource_tracker
+
+        resource_tracker.unregister(shm._name, "shared_memory")
+    except Exception:  # pragma: no cover - private API moved
+        pass
+
+
 class _Shared:
     """Named shared-memory arrays (created by the main process, attached by workers)."""
 
@@ -77,6 +88,7 @@ class _Shared:
                 shm = shared_memory.SharedMemory(create=True, size=size)
             else:
                 shm = shared_memory.SharedMemory(name=names[key])
+                _untrack(shm)
             self.blocks[key] = shm
             self.arrays[key] = np.ndarray((int(n),), dtype=np.float64, buffer=shm.buf)
 
@@ -162,6 +174,18 @@ def _views(fac, sym, buf: np.ndarray) -> None:
         fac.M[f] = buf[o:o + s * (s + 1) // 2]
         fac.L21[f] = buf[o + s * (s + 1) // 2:o + s * (s + 1) // 2 + b * s].reshape(
             (b, s), order="F") if b else None
+
+
+def _serve() -> None:  # pragma: no cover - runs in the worker process
+    """Worker process entry (``python -c "from tcallus.poro.mf_team import _serve; _serve()"``):
+    connect back to the main process, then serve its commands."""
+    import signal
+    from multiprocessing.connection import Client
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    address = os.environ["TCALLUS_MF_ADDRESS"]
+    conn = Client(address, authkey=bytes.fromhex(os.environ["TCALLUS_MF_KEY"]))
+    _worker(conn, conn.recv_bytes())
 
 
 def _worker(conn, payload: bytes) -> None:  # pragma: no cover - runs in the worker process
@@ -251,25 +275,49 @@ class SubtreeTeam:
         self.shared = _Shared(specs, create=True)
         self.part = _Part(sym, ranges[0])
         self.conns, self.procs = [], []
-        method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-        ctx = mp.get_context(method)
         try:
-            for k in range(1, n_procs):
-                parent, child = ctx.Pipe()
-                payload = pickle.dumps((sym, self.shared.names, specs, ranges[k], upd_off, k),
-                                       protocol=pickle.HIGHEST_PROTOCOL)
-                p = ctx.Process(target=_worker, args=(child, payload), daemon=True,
-                                name=f"tcallus-mf-{k}")
-                p.start()
-                child.close()
-                self.conns.append(parent)
-                self.procs.append(p)
-            self._collect("start")
+            self._start_workers(ranges, specs, upd_off)
         except BaseException:
             self.close()
             raise
-        log.info("multifrontal team: %d processes (%s), %d subtrees, %d top fronts",
-                 n_procs, method, len(roots), len(self.tops))
+        log.info("multifrontal team: %d processes, %d subtrees, %d top fronts",
+                 n_procs, len(roots), len(self.tops))
+
+    def _start_workers(self, ranges, specs, upd_off, timeout_s: float = 120.0) -> None:
+        """Start the workers as fresh interpreters (``subprocess``, not
+        ``multiprocessing``: a worker must not import the caller's main
+        script, which ``spawn`` and ``forkserver`` do, nor ``fork`` a process
+        that runs Taichi's thread pool) and connect them back through an
+        authenticated local socket."""
+        import subprocess
+        import sys
+        from multiprocessing.connection import Listener
+
+        key = os.urandom(16)
+        family = "AF_UNIX" if hasattr(__import__("socket"), "AF_UNIX") else "AF_INET"
+        with Listener(family=family, authkey=key) as listener:
+            sock = getattr(getattr(listener, "_listener", None), "_socket", None)
+            if sock is not None:
+                sock.settimeout(timeout_s)
+            root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+            env = dict(os.environ, TCALLUS_MF_ADDRESS=str(listener.address),
+                       TCALLUS_MF_KEY=key.hex(), OPENBLAS_NUM_THREADS="1",
+                       PYTHONPATH=os.pathsep.join([root] + [p for p in [
+                           os.environ.get("PYTHONPATH")] if p]))
+            for k in range(1, self.n_procs):
+                p = subprocess.Popen(
+                    [sys.executable, "-c", "from tcallus.poro.mf_team import _serve; _serve()"],
+                    env=env, stdin=subprocess.DEVNULL)
+                self.procs.append(p)
+                try:
+                    conn = listener.accept()
+                except OSError as exc:  # socket.timeout included
+                    raise TeamError(f"multifrontal team: worker {k} did not connect ({exc})") \
+                        from None
+                self.conns.append(conn)
+                conn.send_bytes(pickle.dumps((self.symbolic, self.shared.names, specs, ranges[k],
+                                              upd_off, k), protocol=pickle.HIGHEST_PROTOCOL))
+        self._collect("start")
 
     # ------------------------------------------------------------------
     def _broadcast(self, cmd: str) -> None:
@@ -291,6 +339,19 @@ class SubtreeTeam:
         if errors:
             raise TeamError(f"multifrontal team, {what}: {errors[0]}")
 
+    def _own_share(self, work, what: str) -> None:
+        """This process's share of a command the workers run too; their replies
+        are collected even if it fails (so none is left for the next command)."""
+        try:
+            work()
+        except BaseException:
+            try:
+                self._collect(what)
+            except TeamError:
+                pass
+            raise
+        self._collect(what)
+
     def factor(self, fac, data: np.ndarray) -> None:
         """Fill ``fac`` (its buffer is the shared one) with the factor of ``data``."""
         from .multifrontal import FactorisationError
@@ -303,7 +364,7 @@ class SubtreeTeam:
             for f0, f1 in self.part.ranges:
                 for f in range(f0, f1):
                     fac._eliminate(f, data, updates)
-        except FactorisationError as exc:
+        except BaseException as exc:  # first hear the workers out: no stale replies
             err = exc
         try:
             self._collect("factorisation")
@@ -330,8 +391,8 @@ class SubtreeTeam:
         y = self.shared.arrays["y"]
         y[:] = np.asarray(b, dtype=np.float64)[sym.order]
         self._broadcast("forward")
-        self.part.forward(fac, y, self.shared.arrays["delta0"])
-        self._collect("forward solve")
+        self._own_share(lambda: self.part.forward(fac, y, self.shared.arrays["delta0"]),
+                        "forward solve")
         tp = self.top_pos
         for k in range(self.n_procs):  # fixed order: deterministic sums
             y[tp] -= self.shared.arrays[f"delta{k}"][tp]
@@ -348,25 +409,26 @@ class SubtreeTeam:
             zo = y[a:a + n] if L21 is None else y[a:a + n] - L21.T @ y[sym.bnd_pos[f]]
             y[a:a + n] = blas.dtpsv(n, fac.M[f], zo, lower=1, trans=1)
         self._broadcast("backward")
-        self.part.backward(fac, y)
-        self._collect("backward solve")
+        self._own_share(lambda: self.part.backward(fac, y), "backward solve")
         x = np.empty(sym.n)
         x[sym.order] = y
         return x
 
     def close(self) -> None:
-        for c, p in zip(self.conns, self.procs):
+        for c in self.conns:
             try:
-                if p.is_alive():
-                    c.send("stop")
-                    if c.poll(5):
-                        c.recv()
-            except (OSError, EOFError, BrokenPipeError):
+                c.send("stop")
+                if c.poll(5):
+                    c.recv()
+            except (OSError, EOFError):
                 pass
-            p.join(timeout=5)
-            if p.is_alive():  # pragma: no cover
-                p.terminate()
             c.close()
+        for p in self.procs:
+            try:
+                p.wait(timeout=5)
+            except Exception:  # pragma: no cover - a stuck worker
+                p.kill()
+                p.wait()
         self.conns, self.procs = [], []
         if getattr(self, "shared", None) is not None:
             self.shared.close(unlink=True, keep=("buf",))
