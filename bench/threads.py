@@ -14,11 +14,11 @@ rounds disturbs less). Asserts nothing.
 The machine's own ceiling for that speed-up (``--ceiling``, on by default):
 in each round, N one-thread processes run the same days *concurrently*
 (N = the largest thread count); N x (solo s/day) / (concurrent s/day) is the
-throughput N cores give this very workload when it is perfectly parallel
-(no shared work, no synchronisation). A speed-up from threads cannot exceed
-it: on a machine whose "cores" are hyperthreads, or share memory bandwidth,
-it is well below N. The table reports each speed-up also as a fraction of
-that ceiling.
+throughput N cores give N copies of this workload (no shared work, no
+synchronisation): on a machine whose "cores" are hyperthreads, or share
+memory bandwidth, it is well below N. It is a reference, not a strict bound:
+N threads or processes on one problem share its data (one factor, not N)
+and so move less memory than N copies of it.
 """
 from __future__ import annotations
 
