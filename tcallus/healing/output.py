@@ -97,9 +97,13 @@ class FieldWriter:
         return day == 0 or day in self.always or (self.every > 0 and day % self.every == 0)
 
     def on_day(self, sim, result) -> None:
-        self._last = (sim, result)
+        self.remember(sim, result)
         if self.wants(result.day):
             self.write(sim, result)
+
+    def remember(self, sim, result) -> None:
+        """Keep the latest day, for :meth:`finish`."""
+        self._last = (sim, result)
 
     def finish(self) -> None:
         """Write the last day if it was skipped by ``every``."""

@@ -99,7 +99,7 @@ class DayWriter:
     def on_day(self, sim, result) -> None:
         self._wait()
         write_fields = self.fields.wants(result.day)
-        self.fields._last = (sim, result)
+        self.fields.remember(sim, result)
         arrays = checkpoint_arrays(result.state, self.hash)  # a snapshot, taken now
 
         def job():
@@ -211,7 +211,7 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
     from ..runtime import cpu_threads
 
     # on a worker thread unless the run was given one thread (--threads 1)
-    ck = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
+    writer = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
     prog = Progress(config.model.max_days, label=label, quiet=quiet,
                     initial=0 if state is None else state.day + 1)
     t0 = time.perf_counter()
@@ -222,14 +222,15 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
         else:
             try:
                 try:
-                    state = sim.run([hist, ck, prog], state=state)
-                    ck.finish()
+                    state = sim.run([hist, writer, prog], state=state)
+                    writer.finish()
                 except BaseException:
-                    ck.close(raise_errors=False)  # save the day in flight, keep this error
+                    writer.close(raise_errors=False)  # save the day in flight, keep this error
                     raise
-                ck.close()
+                writer.close()
             except OSError as exc:
-                last = ck.last_day if ck.last_day is not None else (None if state is None else state.day)
+                last = (writer.last_day if writer.last_day is not None
+                        else (None if state is None else state.day))
                 raise RunIOError(
                     f"writing the run folder {out} failed ({exc.strerror or exc}"
                     f"{': ' + str(exc.filename) if exc.filename else ''}); "

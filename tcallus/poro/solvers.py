@@ -138,7 +138,7 @@ class DirectSolver(StepSolver):
     #: (L0, 7k unknowns: the processes' start ~0.7 s and per-solve hand-offs ~1 ms
     #: outweigh the gain; L1, 29k: 1.3x per day on 2 processes)
     TEAM_MIN_UNKNOWNS = 20_000
-    #: the solves go through the team from this many unknowns (L1: 1.05x, L2: 1.4x)
+    #: the solves go through the team from this many unknowns (L1: ~1.0x, L2: 1.3-1.4x)
     TEAM_SOLVE_MIN_UNKNOWNS = 50_000
 
     def tree_processes(self, n: int) -> int:
@@ -236,7 +236,7 @@ class DirectSolver(StepSolver):
 
         try:
             team = SubtreeTeam(symbolic, procs)
-        except Exception as exc:  # no /dev/shm room, a daemonic process, no fork server
+        except Exception as exc:  # no /dev/shm room, no subprocesses, no local socket
             log.warning("direct: could not start %d worker processes (%s); factorising in "
                         "one process", procs, exc)
             self._team_failed = True
