@@ -26,6 +26,19 @@ def hwm_mb() -> float:
     return _status_mb("VmHWM:")
 
 
+def peak_rss_of(pid: int) -> float:
+    """Peak resident set size (VmHWM) of another process, e.g. a solver's worker."""
+    try:
+        return _status_mb("VmHWM:", f"/proc/{pid}/status")
+    except OSError:  # the process has exited
+        return float("nan")
+
+
+def proc_mb(pid: int, name: str, key: str) -> float:
+    """One entry (``key``, kB) of /proc/PID/``name`` (status, smaps_rollup), in MB."""
+    return _status_mb(key, f"/proc/{pid}/{name}")
+
+
 def available_mb() -> float:
     """Memory available to new allocations on the machine."""
     return _status_mb("MemAvailable:", "/proc/meminfo")

@@ -19,7 +19,7 @@ from pathlib import Path
 _ROOT = Path(__file__).resolve().parents[1]
 if str(_ROOT) not in sys.path:
     sys.path.insert(0, str(_ROOT))
-from bench.memory import rss_mb  # noqa: E402
+from bench.memory import proc_mb, rss_mb  # noqa: E402
 
 
 def main(argv=None):
@@ -43,8 +43,8 @@ def main(argv=None):
         workers = _worker_pids(sim)
         line = f"day {r.day:3d}  RSS {rss[r.day]:8.1f} MB"
         if workers:
-            pss[r.day] = sum(_proc_mb(p, "smaps_rollup", "Pss:") for p in [os.getpid()] + workers)
-            wr = sum(_proc_mb(p, "status", "VmRSS:") for p in workers)
+            pss[r.day] = sum(proc_mb(p, "smaps_rollup", "Pss:") for p in [os.getpid()] + workers)
+            wr = sum(proc_mb(p, "status", "VmRSS:") for p in workers)
             line += f"  workers RSS {wr:7.1f} MB  all PSS {pss[r.day]:8.1f} MB"
         print(line, flush=True)
     first = min(5, a.days)
@@ -60,16 +60,7 @@ def main(argv=None):
 def _worker_pids(sim) -> list[int]:
     """PIDs of the direct solver's worker processes (none: one process)."""
     solver = getattr(sim.poro.solver, "inner", None) or sim.poro.solver
-    team = getattr(solver, "_team", None)
-    return [p.pid for p in team.procs] if team is not None else []
-
-
-def _proc_mb(pid: int, name: str, key: str) -> float:
-    with open(f"/proc/{pid}/{name}") as f:
-        for line in f:
-            if line.startswith(key):
-                return int(line.split()[1]) / 1024
-    return float("nan")
+    return solver.worker_pids() if hasattr(solver, "worker_pids") else []
 
 
 if __name__ == "__main__":

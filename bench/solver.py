@@ -53,7 +53,7 @@ if str(_ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 
-from bench.memory import PeakMemory, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
+from bench.memory import PeakMemory, peak_rss_of, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff, splu_day  # noqa: E402,F401
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pypardiso", "taichi-ldlt", "jacobi-cg")
@@ -244,6 +244,12 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
                py_mb=mem.py_mb if mem else None)
     if "analysis_s" in st:
         row["analysis_s"] = st["analysis_s"]
+    if "workers_start_s" in st:  # the direct solver's worker processes (once per run)
+        row["workers_start_s"] = st["workers_start_s"]
+    inner = getattr(solver, "inner", None) or solver
+    pids = inner.worker_pids() if hasattr(inner, "worker_pids") else []
+    if pids:
+        row["workers_mb"] = sum(peak_rss_of(pid) for pid in pids)
     if getattr(solver, "factor_bytes", 0):
         row["factor_mb"] = solver.factor_bytes / 2 ** 20
     if name == "taichi-ldlt" and getattr(solver, "timings", None):
@@ -319,10 +325,12 @@ COLS = [
     ("level", "L", "{:d}"), ("elements", "elements", "{:d}"), ("dofs", "dofs", "{:d}"),
     ("solver", "solver", "{}"), ("setup_s", "setup s", "{:.3f}"),
     ("assembly_s", "(assembly)", "{:.3f}"), ("analysis_s", "(analysis)", "{:.3f}"),
+    ("workers_start_s", "(workers start)", "{:.3f}"),
     ("solve_s", "solve s", "{:.3f}"),
     ("total_s", "total s", "{:.3f}"), ("scipy_s", "scipy s", "{:.3f}"),
     ("ratio", "scipy/tc", "{:.2f}"), ("its_per_step", "its/step", "{:.1f}"),
     ("rss_mb", "peak RSS MB", "{:.0f}"), ("mem_ratio", "RSS/splu", "{:.2f}"),
+    ("workers_mb", "workers' peak RSS MB", "{:.0f}"),
     ("factor_mb", "factor MB", "{:.0f}"), ("py_mb", "py MB", "{:.0f}"),
     ("diff_scipy", "diff scipy", "{:.1e}"), ("err_ref", "err ref", "{:.1e}"),
     ("status", "status", "{}"),
@@ -483,7 +491,9 @@ def main(argv=None):
           "10 solves on tcallus's own matrix; scipy/tc = scipy s / (tcallus solver setup + "
           "solve), assembly excluded (>1: tcallus faster). 'direct' = the default: multifrontal "
           "signed Cholesky on the nested-dissection tree; 'direct-superlu' = SuperLU in the same "
-          "order, unpivoted; 'pypardiso' = MKL PARDISO (peer, when installed). peak RSS = peak resident "
+          "order, unpivoted; 'pypardiso' = MKL PARDISO (peer, when installed). (workers start) = "
+          "start of the direct solver's worker processes, once per run, inside setup; workers' "
+          "peak RSS = their VmHWM, interpreter included, not in peak RSS. peak RSS = peak resident "
           "memory growth of the solver's day (step matrix, analysis, factor / hierarchy, "
           "vectors), measured from the assembled system for every row incl. scipy, py = tracemalloc peak ('-': off). diff scipy / err ref = "
           "max over the 10 states and the u, p blocks of |x - y|_inf / |y|_inf against scipy "

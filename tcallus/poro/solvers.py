@@ -234,6 +234,7 @@ class DirectSolver(StepSolver):
 
         from .mf_team import SubtreeTeam
 
+        t0 = time.perf_counter()
         try:
             team = SubtreeTeam(symbolic, procs)
         except Exception as exc:  # no /dev/shm room, no subprocesses, no local socket
@@ -243,7 +244,14 @@ class DirectSolver(StepSolver):
             return None
         self._team = team
         self._team_closer = weakref.finalize(self, team.close)
+        # once per run, like the symbolic analysis
+        self.stats["workers_start_s"] = self.stats.get("workers_start_s", 0.0) \
+            + time.perf_counter() - t0
         return team
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the worker processes (empty: one process)."""
+        return [p.pid for p in self._team.procs] if self._team is not None else []
 
     def _factor_superlu_nd(self, system):
         from .ordering import dof_nested_dissection
