@@ -113,3 +113,15 @@ def test_a_front_that_is_not_definite_in_a_worker_raises(callus, sym):
         assert np.all(np.isfinite(fac.buf))
     finally:
         team.close()
+
+
+def test_no_room_in_shared_memory_means_one_process(callus, monkeypatch, caplog):
+    system, A, b = callus
+    monkeypatch.setattr("tcallus.poro.mf_team.shared_memory_free", lambda: 1024)
+    s = DirectSolver(threads=2)
+    with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
+        s.prepare(system, 0.05)
+    assert "could not start 2 worker processes" in caplog.text and "/dev/shm" in caplog.text
+    assert s._team is None and s.active_method == "multifrontal"
+    x = s.solve(b)
+    assert np.linalg.norm(A @ x - b) <= 1e-9 * np.linalg.norm(b)
