@@ -238,9 +238,16 @@ def _worker(conn, payload: bytes) -> None:  # pragma: no cover - runs in the wor
 
 
 class SubtreeTeam:
-    """``n_procs`` processes (this one and n_procs - 1 workers) on one tree."""
+    """``n_procs`` processes (this one and n_procs - 1 workers) on one tree.
 
-    def __init__(self, sym, n_procs: int, tasks_per_proc: int = 2):
+    The tree is cut into ``tasks_per_proc * n_procs`` subtrees, shared out by
+    cost (longest first). More subtrees balance better but leave more top
+    fronts to one process; 4 per process was fastest at L1 and L2 on the
+    2-core machine (factorisation + 10 solves, L2: 0.79 s against 0.84-0.89 s
+    with 2 and 0.88 s with 8).
+    """
+
+    def __init__(self, sym, n_procs: int, tasks_per_proc: int = 4):
         from .multifrontal import task_roots
 
         if n_procs < 2:
