@@ -125,3 +125,22 @@ def test_no_room_in_shared_memory_means_one_process(callus, monkeypatch, caplog)
     assert s._team is None and s.active_method == "multifrontal"
     x = s.solve(b)
     assert np.linalg.norm(A @ x - b) <= 1e-9 * np.linalg.norm(b)
+
+
+def test_a_worker_that_cannot_start_is_reported_at_once(sym, monkeypatch):
+    """A worker interpreter that dies before connecting (here: it cannot import
+    tcallus) is a TeamError within seconds, not a hang."""
+    import time
+
+    from tcallus.poro.mf_team import TeamError
+
+    real = __import__("subprocess").Popen
+
+    def broken(args, **kw):
+        return real([args[0], "-c", "import sys; sys.exit(3)"], **kw)
+
+    monkeypatch.setattr("subprocess.Popen", broken)
+    t0 = time.monotonic()
+    with pytest.raises(TeamError, match="exited with status 3"):
+        SubtreeTeam(sym, 2)
+    assert time.monotonic() - t0 < 30

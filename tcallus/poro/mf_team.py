@@ -304,8 +304,8 @@ class SubtreeTeam:
         family = "AF_UNIX" if hasattr(__import__("socket"), "AF_UNIX") else "AF_INET"
         with Listener(family=family, authkey=key) as listener:
             sock = getattr(getattr(listener, "_listener", None), "_socket", None)
-            if sock is not None:
-                sock.settimeout(timeout_s)
+            if sock is not None:  # short waits, so that a worker that died is noticed
+                sock.settimeout(1.0)
             root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
             env = dict(os.environ, TCALLUS_MF_ADDRESS=str(listener.address),
                        TCALLUS_MF_KEY=key.hex(), OPENBLAS_NUM_THREADS="1",
@@ -316,15 +316,29 @@ class SubtreeTeam:
                     [sys.executable, "-c", "from tcallus.poro.mf_team import _serve; _serve()"],
                     env=env, stdin=subprocess.DEVNULL)
                 self.procs.append(p)
-                try:
-                    conn = listener.accept()
-                except OSError as exc:  # socket.timeout included
-                    raise TeamError(f"multifrontal team: worker {k} did not connect ({exc})") \
-                        from None
+                conn = self._accept(listener, p, k, timeout_s)
                 self.conns.append(conn)
                 conn.send_bytes(pickle.dumps((self.symbolic, self.shared.names, specs, ranges[k],
                                               upd_off, k), protocol=pickle.HIGHEST_PROTOCOL))
         self._collect("start")
+
+    @staticmethod
+    def _accept(listener, proc, k: int, timeout_s: float):
+        """The worker's connection; TeamError as soon as it has exited, or after
+        ``timeout_s``."""
+        import time
+
+        t_end = time.monotonic() + timeout_s
+        while True:
+            try:
+                return listener.accept()
+            except OSError as exc:  # socket.timeout (1 s) included
+                if proc.poll() is not None:
+                    raise TeamError(f"multifrontal team: worker {k} exited with status "
+                                    f"{proc.returncode} before connecting") from None
+                if time.monotonic() > t_end:
+                    raise TeamError(f"multifrontal team: worker {k} did not connect within "
+                                    f"{timeout_s:g} s ({exc})") from None
 
     # ------------------------------------------------------------------
     def _broadcast(self, cmd: str) -> None:
