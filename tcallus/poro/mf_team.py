@@ -155,15 +155,8 @@ class _Part:
                     delta[sp[3]] += upd[sp[2]]
 
     def backward(self, fac, y: np.ndarray) -> None:
-        from scipy.linalg import blas
-
-        sym = fac.symbolic
         for f0, f1 in reversed(self.ranges):
-            for f in range(f1 - 1, f0 - 1, -1):
-                a, n = sym.own_start[f], sym.own_size[f]
-                L21 = fac.L21[f]
-                zo = y[a:a + n] if L21 is None else y[a:a + n] - L21.T @ y[sym.bnd_pos[f]]
-                y[a:a + n] = blas.dtpsv(n, fac.M[f], zo, lower=1, trans=1)
+            fac._backward_fronts(range(f1 - 1, f0 - 1, -1), y)
 
 
 def _views(fac, sym, buf: np.ndarray) -> None:
@@ -219,7 +212,6 @@ def _worker(conn, payload: bytes) -> None:  # pragma: no cover - runs in the wor
                             if U is not None:
                                 o, b = upd_off[r]
                                 sh.arrays["upd"][o:o + b * b] = U.reshape(-1, order="F")
-                        _views(fac, sym, fac.buf)
                         conn.send(("ok", None))
                     elif cmd == "forward":
                         part.forward(fac, sh.arrays["y"], sh.arrays[f"delta{k}"])
@@ -406,8 +398,6 @@ class SubtreeTeam:
             raise RuntimeError("multifrontal team: update matrices left over")  # pragma: no cover
 
     def solve(self, fac, b: np.ndarray) -> np.ndarray:
-        from scipy.linalg import blas
-
         sym = self.symbolic
         y = self.shared.arrays["y"]
         y[:] = np.asarray(b, dtype=np.float64)[sym.order]
@@ -417,18 +407,9 @@ class SubtreeTeam:
         tp = self.top_pos
         for k in range(self.n_procs):  # fixed order: deterministic sums
             y[tp] -= self.shared.arrays[f"delta{k}"][tp]
-        for f in self.tops:  # top fronts: plain scatter, one process
-            a, n = sym.own_start[f], sym.own_size[f]
-            yo = blas.dtpsv(n, fac.M[f], y[a:a + n], lower=1)
-            y[a:a + n] = yo
-            if fac.L21[f] is not None:
-                y[sym.bnd_pos[f]] -= fac.L21[f] @ yo
+        fac._forward_fronts(self.tops, y)  # top fronts: plain scatter, one process
         y *= sym.sign_pos
-        for f in reversed(self.tops):
-            a, n = sym.own_start[f], sym.own_size[f]
-            L21 = fac.L21[f]
-            zo = y[a:a + n] if L21 is None else y[a:a + n] - L21.T @ y[sym.bnd_pos[f]]
-            y[a:a + n] = blas.dtpsv(n, fac.M[f], zo, lower=1, trans=1)
+        fac._backward_fronts(reversed(self.tops), y)
         self._broadcast("backward")
         self._own_share(lambda: self.part.backward(fac, y), "backward solve")
         x = np.empty(sym.n)

@@ -417,29 +417,40 @@ class MultifrontalFactor:
     def _solve(self, b: np.ndarray) -> np.ndarray:
         sym = self.symbolic
         y = np.asarray(b, dtype=np.float64)[sym.order]
-        M, L21s = self.M, self.L21
-        starts, bnds = sym.own_start, sym.bnd_pos
-        tpsv = blas.dtpsv
-        sizes = sym.own_size
         nfr = len(sym.fronts)
-        for fid in range(nfr):
-            a = starts[fid]
-            n = sizes[fid]
-            e = a + n
-            yo = tpsv(n, M[fid], y[a:e], lower=1)
-            y[a:e] = yo
-            L21 = L21s[fid]
-            if L21 is not None:
-                bp = bnds[fid]
-                y[bp] -= L21 @ yo
+        self._forward_fronts(range(nfr), y)
         y *= sym.sign_pos
-        for fid in range(nfr - 1, -1, -1):
-            a = starts[fid]
-            n = sizes[fid]
-            e = a + n
-            L21 = L21s[fid]
-            zo = y[a:e] if L21 is None else y[a:e] - L21.T @ y[bnds[fid]]
-            y[a:e] = tpsv(n, M[fid], zo, lower=1, trans=1)
+        self._backward_fronts(range(nfr - 1, -1, -1), y)
         x = np.empty_like(y)
         x[sym.order] = y
         return x
+
+    def _forward_fronts(self, fronts, y: np.ndarray) -> None:
+        """For each front in ``fronts`` (children before parents): y_own =
+        L11^-1 y_own, then y_bnd -= L21 y_own; ``y`` in elimination order."""
+        sym = self.symbolic
+        M, L21s = self.M, self.L21
+        starts, sizes, bnds = sym.own_start, sym.own_size, sym.bnd_pos
+        tpsv = blas.dtpsv
+        for fid in fronts:
+            a = starts[fid]
+            e = a + sizes[fid]
+            yo = tpsv(sizes[fid], M[fid], y[a:e], lower=1)
+            y[a:e] = yo
+            L21 = L21s[fid]
+            if L21 is not None:
+                y[bnds[fid]] -= L21 @ yo
+
+    def _backward_fronts(self, fronts, y: np.ndarray) -> None:
+        """For each front in ``fronts`` (parents before children): y_own =
+        L11^-T (y_own - L21^T y_bnd)."""
+        sym = self.symbolic
+        M, L21s = self.M, self.L21
+        starts, sizes, bnds = sym.own_start, sym.own_size, sym.bnd_pos
+        tpsv = blas.dtpsv
+        for fid in fronts:
+            a = starts[fid]
+            e = a + sizes[fid]
+            L21 = L21s[fid]
+            zo = y[a:e] if L21 is None else y[a:e] - L21.T @ y[bnds[fid]]
+            y[a:e] = tpsv(sizes[fid], M[fid], zo, lower=1, trans=1)
