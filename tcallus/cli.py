@@ -8,14 +8,20 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import shlex
 import sys
 import time
 from pathlib import Path
 
 from . import __version__
+from .errors import InputError
 
 log = logging.getLogger("tcallus")
+
+#: exit codes (README "Exit codes"): 0 done, 1 the run failed, 2 bad input,
+#: 128 + N stopped by signal N (130 SIGINT, 143 SIGTERM, 129 SIGHUP), 70 internal error
+EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 1, 2, 70
 
 
 def _setup_logging(args, folder: Path | None = None) -> None:
@@ -34,7 +40,7 @@ def _setup_logging(args, folder: Path | None = None) -> None:
             folder.mkdir(parents=True, exist_ok=True)
             fh = logging.FileHandler(folder / "tcallus.log")
         except OSError as exc:
-            raise ValueError(f"run folder {folder}: cannot create or write it "
+            raise InputError(f"run folder {folder}: cannot create or write it "
                              f"({exc.strerror or exc})") from None
         fh.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
         fh.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
@@ -44,6 +50,10 @@ def _setup_logging(args, folder: Path | None = None) -> None:
 
 
 def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
+    from .config import PRESETS
+
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="a named scenario of the paper, applied before --config and --set")
     p.add_argument("--config", type=Path, help="TOML file with config overrides")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config key (repeatable)")
@@ -60,7 +70,8 @@ def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
 def _load(args, extra_sets=()):
     from .config import load_config
 
-    return load_config(args.config, list(args.sets) + list(extra_sets))
+    return load_config(args.config, list(args.sets) + list(extra_sets),
+                       preset=getattr(args, "preset", None))
 
 
 def _init_runtime(args, config=None) -> None:
@@ -68,7 +79,7 @@ def _init_runtime(args, config=None) -> None:
 
     arch = args.arch or (config.runtime.arch if config is not None else "cpu")
     if args.threads is not None and args.threads < 0:
-        raise ValueError(f"--threads {args.threads}: must be >= 0 (0 = all cores)")
+        raise InputError(f"--threads {args.threads}: must be >= 0 (0 = all cores)")
     threads = args.threads if args.threads is not None else (
         config.runtime.threads if config is not None else 0)
     threads = threads or None  # 0 = all cores
@@ -83,25 +94,32 @@ def cmd_run(args) -> int:
         extra.append(f"model.max_days={args.days}")
     if args.resume:
         out = args.resume
-        cfg = _load(args, extra) if (args.config or args.sets or extra) else None
-        if cfg is None:
+        if not out.is_dir():
+            raise InputError(f"--resume {out}: no such run folder")
+        cfg = _load(args, extra) if (args.config or args.sets or extra or args.preset) else None
+    else:
+        cfg = _load(args, extra)
+        out = args.out or Path("runs") / f"{cfg.model.origin}-{time.strftime('%Y%m%d-%H%M%S')}"
+    from .io.lock import folder_lock
+
+    args._folder = out
+    # the writer lock first: a second writer stops before it writes even a log line
+    with folder_lock(out, command=_cmdline()):
+        if args.resume:
             from .config import load_config
 
             saved = out / "config.toml"
             if not saved.exists():
-                raise FileNotFoundError(f"--resume {out}: no config.toml (not a tcallus run folder)")
-            cfg_for_runtime = load_config(saved)
+                raise InputError(f"--resume {out}: no config.toml (not a tcallus run folder)")
+            cfg_for_runtime = cfg if cfg is not None else load_config(saved)
         else:
             cfg_for_runtime = cfg
-    else:
-        cfg = cfg_for_runtime = _load(args, extra)
-        out = args.out or Path("runs") / f"{cfg.model.origin}-{time.strftime('%Y%m%d-%H%M%S')}"
-    _setup_logging(args, out)
-    _init_runtime(args, cfg_for_runtime)
-    from .healing.runner import run_to_folder
+        _setup_logging(args, out)
+        _init_runtime(args, cfg_for_runtime)
+        from .healing.runner import run_to_folder
 
-    oc = run_to_folder(cfg, out, command_line=_cmdline(), quiet=args.quiet,
-                       resume=bool(args.resume), allow_config_change=args.allow_config_change)
+        oc = run_to_folder(cfg, out, command_line=_cmdline(), quiet=args.quiet,
+                           resume=bool(args.resume), allow_config_change=args.allow_config_change)
     s = oc.summary
     print(f"run folder: {out}")
     fmt = lambda x: "-" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x))  # noqa: E731
@@ -119,7 +137,7 @@ def cmd_verify(args) -> int:
     overrides = parse_overrides(args.sets)
     for c in args.case or ():
         if c not in CASES:
-            raise ValueError(f"--case {c!r}: unknown verification case; allowed: {', '.join(CASES)}")
+            raise InputError(f"--case {c!r}: unknown verification case; allowed: {', '.join(CASES)}")
     runtime.init(arch=args.arch or "cpu", threads=args.threads or None)
     rows = run_cases(args.case or None, overrides)
     if args.json:
@@ -160,6 +178,8 @@ def cmd_config(args) -> int:
 
 def cmd_plot(args) -> int:
     _setup_logging(args)
+    if not (Path(args.folder) / "history.csv").exists():
+        raise InputError(f"{args.folder}: not a tcallus run folder (no history.csv)")
     from .healing.replot import replot
 
     paths = replot(args.folder)
@@ -224,14 +244,55 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _log_files() -> list[str]:
+    return [h.baseFilename for h in logging.getLogger().handlers
+            if isinstance(h, logging.FileHandler)]
+
+
+def _report_internal_error(exc: BaseException) -> str:
+    """Write the traceback to the run's tcallus.log (or a crash log); return its path."""
+    import tempfile
+    import traceback
+
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    paths = _log_files()
+    if not paths:
+        paths = [str(Path(tempfile.gettempdir()) /
+                     f"tcallus-crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log")]
+    for h in logging.getLogger().handlers:
+        if isinstance(h, logging.FileHandler):
+            h.flush()
+    for path in paths:
+        try:
+            with open(path, "a") as fh:
+                fh.write(f"internal error in tcallus {__version__} ({_cmdline()}):\n{text}")
+            return path
+        except OSError:
+            continue
+    return "(no writable log file)"
+
+
 def main(argv=None) -> int:
+    """Entry point; returns the exit code (see EXIT_* above)."""
     ap = build_parser()
     args = ap.parse_args(argv)
+    from .io import signals
+
+    installed = signals.install()
     try:
         return args.fn(args)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (tcallus.io.signals)
+        import signal
+
+        from .errors import signal_of
+
+        num = signal_of(exc)
+        folder = getattr(args, "_folder", None)
+        hint = ""
+        if folder is not None and (Path(folder) / "state").exists():
+            hint = f"; finished days are kept, continue with: tcallus run --resume {folder}"
+        print(f"tcallus: interrupted by {signal.Signals(num).name}{hint}", file=sys.stderr)
+        return 128 + num
     except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
         from .healing.runner import RunIOError
         from .healing.simulation import SimulationError
@@ -240,13 +301,19 @@ def main(argv=None) -> int:
         if isinstance(exc, (SolverError, SimulationError, RunIOError)):
             print(f"tcallus: run failed: {exc}", file=sys.stderr)
             log.debug("details", exc_info=True)
-            return 1
-        if isinstance(exc, (ValueError, KeyError, OSError)):
-            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            print(f"tcallus: error: {msg}", file=sys.stderr)
+            return EXIT_FAILED
+        if isinstance(exc, InputError):
+            print(f"tcallus: error: {exc}", file=sys.stderr)
             log.debug("details", exc_info=True)
-            return 2
-        raise
+            return EXIT_INPUT
+        path = _report_internal_error(exc)
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"tcallus: internal error (a bug, please report it): {type(exc).__name__}: "
+              f"{first} [traceback in {path}]", file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        if installed:
+            signals.restore()
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python < 3.11
 
 import tomli_w
 
+from tcallus.errors import InputError
 from tcallus.healing import geometry as _geometry
 from tcallus.healing import regulation as _regulation
 from tcallus.healing import tissues as _tissues
@@ -68,7 +69,7 @@ __all__ = [
 ]
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """Invalid configuration: message names the key, the value and what is allowed."""
 
 
@@ -980,6 +981,8 @@ def load_config(path: str | os.PathLike | None = None, overrides: Iterable[str] 
             raise ConfigError(f"{source}: config file not found") from None
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{source}: invalid TOML: {e}") from None
+        except OSError as e:
+            raise ConfigError(f"{source}: cannot read the config file ({e.strerror or e})") from None
         flat.update(_flatten(data, source))
     flat.update(parse_overrides(overrides))
     return _apply(base, flat)

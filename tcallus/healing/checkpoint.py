@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from .output import atomic_write_bytes
 from .simulation import HealingState
 
@@ -21,7 +22,7 @@ CHECKPOINT = Path("state") / "checkpoint.npz"
 FORMAT_VERSION = 1
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint is missing, corrupt or belongs to another configuration."""
 
 

@@ -46,6 +46,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from ..errors import InputError
 from ..grid import AxisymGrid, graded_axis
 
 log = logging.getLogger(__name__)
@@ -123,7 +124,7 @@ class CallusDimensions:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise ValueError(f"{section}.{unknown[0]}: unknown key; allowed: {', '.join(sorted(known))}")
+            raise InputError(f"{section}.{unknown[0]}: unknown key; allowed: {', '.join(sorted(known))}")
         return cls(**dict(values))
 
     def validate(self) -> None:
@@ -133,29 +134,29 @@ class CallusDimensions:
         for k in lengths:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ValueError(f"{s}.{k} = {v!r}: must be a number (mm)")
+                raise InputError(f"{s}.{k} = {v!r}: must be a number (mm)")
             if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{s}.{k} = {_fmt(v)} mm: must be a finite number > 0")
+                raise InputError(f"{s}.{k} = {_fmt(v)} mm: must be a finite number > 0")
         if self.callus_profile not in CALLUS_PROFILES:
-            raise ValueError(f"{s}.callus_profile = {self.callus_profile!r}: "
+            raise InputError(f"{s}.callus_profile = {self.callus_profile!r}: "
                              f"allowed: {', '.join(CALLUS_PROFILES)}")
         ri, ro, rc = self.cortex_inner_radius, self.cortex_outer_radius, self.callus_outer_radius
         g, L = self.gap, self.model_half_length
         le, li = self.external_callus_half_length, self.internal_callus_half_length
         if not ri < ro:
-            raise ValueError(f"{s}.cortex_inner_radius = {_fmt(ri)} mm: must be < "
+            raise InputError(f"{s}.cortex_inner_radius = {_fmt(ri)} mm: must be < "
                              f"{s}.cortex_outer_radius = {_fmt(ro)} mm")
         if not rc > ro:
-            raise ValueError(f"{s}.callus_outer_radius = {_fmt(rc)} mm: must be > "
+            raise InputError(f"{s}.callus_outer_radius = {_fmt(rc)} mm: must be > "
                              f"{s}.cortex_outer_radius = {_fmt(ro)} mm")
         if not g < 2 * L:
-            raise ValueError(f"{s}.gap = {_fmt(g)} mm: must be < 2*{s}.model_half_length = "
+            raise InputError(f"{s}.gap = {_fmt(g)} mm: must be < 2*{s}.model_half_length = "
                              f"{_fmt(2 * L)} mm")
         if not g / 2 < le <= L:
-            raise ValueError(f"{s}.external_callus_half_length = {_fmt(le)} mm: must be in "
+            raise InputError(f"{s}.external_callus_half_length = {_fmt(le)} mm: must be in "
                              f"({s}.gap/2, {s}.model_half_length] = ({_fmt(g / 2)}, {_fmt(L)}] mm")
         if not g / 2 < li < L:
-            raise ValueError(f"{s}.internal_callus_half_length = {_fmt(li)} mm: must be in "
+            raise InputError(f"{s}.internal_callus_half_length = {_fmt(li)} mm: must be in "
                              f"({s}.gap/2, {s}.model_half_length) = ({_fmt(g / 2)}, {_fmt(L)}) mm")
 
     # analytic geometry -------------------------------------------------------
@@ -325,7 +326,7 @@ def _check_resolution(dims: CallusDimensions, r: np.ndarray, z: np.ndarray, h: f
     for what, key, x, a, b in checks:
         n = _index_of(x, b) - _index_of(x, a)
         if n < 2:
-            raise ValueError(
+            raise InputError(
                 f"grid too coarse: spacing h/2**level = {_fmt(h0)}/2**{level} = {_fmt(h)} mm gives "
                 f"{n} element across {what} ({key} = {_fmt(b - a)} mm); need >= 2: "
                 f"use h/2**level < {_fmt(b - a)} mm (smaller h or higher level)")
@@ -394,15 +395,15 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     dims = CallusDimensions() if dims is None else dims
     dims.validate()
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 0:
-        raise ValueError(f"mesh.level = {level!r}: must be an integer >= 0")
+        raise InputError(f"mesh.level = {level!r}: must be an integer >= 0")
     if not (isinstance(h, (int, float, np.floating, np.integer)) and math.isfinite(h) and h > 0):
-        raise ValueError(f"mesh.h = {h!r} mm: must be a finite number > 0")
+        raise InputError(f"mesh.h = {h!r} mm: must be a finite number > 0")
     if not (math.isfinite(far_field_factor) and far_field_factor >= 1):
-        raise ValueError(f"mesh.far_field_factor = {far_field_factor!r}: must be >= 1")
+        raise InputError(f"mesh.far_field_factor = {far_field_factor!r}: must be >= 1")
     drained = tuple(drained)
     for name in drained:
         if name not in DRAINABLE_FACES:
-            raise ValueError(f"mesh.drained: unknown face {name!r}; allowed: "
+            raise InputError(f"mesh.drained: unknown face {name!r}; allowed: "
                              f"{', '.join(DRAINABLE_FACES)}")
     he = float(h) / 2 ** int(level)
 
@@ -415,7 +416,7 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     region = _classify(dims, tmp)
     for code in (CORTEX, MARROW, GAP, INTERNAL_CALLUS, EXTERNAL_CALLUS):
         if not (region == code).any():
-            raise ValueError(f"grid too coarse: no {REGION_NAMES[code]} element at "
+            raise InputError(f"grid too coarse: no {REGION_NAMES[code]} element at "
                              f"h/2**level = {_fmt(he)} mm; use a smaller h or higher level")
     grid = AxisymGrid(r, z, region != VOID)
     nr, nz = grid.nr, grid.nz
@@ -443,7 +444,7 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     origin = {"soft_tissue": soft, "periosteum": peri, "marrow": mar}
     for k, m in origin.items():
         if not m.any():
-            raise ValueError(f"grid too coarse: empty {k} cell origin at h/2**level = "
+            raise InputError(f"grid too coarse: empty {k} cell origin at h/2**level = "
                              f"{_fmt(he)} mm; use a smaller h or higher level")
     origin["all"] = soft | peri | mar
 
@@ -490,11 +491,11 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
                         probe_points={})
     for name, (pr, pz) in pts.items():
         if not (r[0] <= pr <= r[-1] and z[0] <= pz <= z[-1]):
-            raise ValueError(f"probes.{name} = ({_fmt(pr)}, {_fmt(pz)}) mm: outside the model "
+            raise InputError(f"probes.{name} = ({_fmt(pr)}, {_fmt(pz)}) mm: outside the model "
                              f"[0, {_fmt(r[-1])}] x [0, {_fmt(z[-1])}] mm")
         i, j = model.element_index(pr, pz)
         if region[i, j] == VOID:
-            raise ValueError(f"probes.{name} = ({_fmt(pr)}, {_fmt(pz)}) mm: in the void "
+            raise InputError(f"probes.{name} = ({_fmt(pr)}, {_fmt(pz)}) mm: in the void "
                              f"(outside the callus and bone)")
         model.probes[name] = i * nz + j
         model.probe_points[name] = (float(pr), float(pz))

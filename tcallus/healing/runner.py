@@ -10,6 +10,7 @@ its last checkpoint (same history as an uninterrupted run).
 """
 from __future__ import annotations
 
+import errno
 import logging
 import sys
 import time
@@ -17,7 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
+from ..errors import InputError, signal_of
+from ..io.lock import folder_lock
 from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
+from .preflight import check_run
 from .output import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
                      write_pvd, write_summary)
 from .simulation import HealingSimulation
@@ -25,7 +29,7 @@ from .simulation import HealingSimulation
 log = logging.getLogger(__name__)
 
 
-class RunFolderError(ValueError):
+class RunFolderError(InputError):
     """The run folder cannot be used as asked (exists, not resumable, config changed)."""
 
 
@@ -139,6 +143,22 @@ class DayWriter:
                 self._pool = None
 
 
+class StopCheck:
+    """Observer that ends the run after a finished day when ``should_stop()``
+    returns a signal number (a sweep worker asked to stop by its client: the
+    worker's task thread cannot receive the signal itself)."""
+
+    def __init__(self, should_stop):
+        self.should_stop = should_stop
+
+    def on_day(self, sim, result) -> None:
+        signum = self.should_stop()
+        if signum:
+            from ..errors import RunInterrupted
+
+            raise RunInterrupted(signum)
+
+
 def write_figures(folder: Path, sim: HealingSimulation, label: str) -> None:
     from .geometry_plot import plot_regions
     from .replot import replot, saved_days
@@ -171,17 +191,51 @@ def _prepare_resume(config, out: Path, allow_config_change: bool):
     return config, changes
 
 
+def _io_cause(exc: OSError) -> str:
+    """What to do about a failed write, from its errno (not always "free space")."""
+    code = exc.errno
+    if code in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+        return "free space"
+    if code in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return "make the folder writable"
+    if code == errno.ENOENT:
+        return ("a file of the folder vanished while it was written (removed by another "
+                "process or a cleanup); make sure nothing else touches the folder")
+    return "fix the cause"
+
+
 def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False,
                   label: str | None = None, simulation: HealingSimulation | None = None,
-                  resume: bool = False, allow_config_change: bool = False) -> RunOutcome:
-    """Run ``config`` into folder ``out`` (or continue it with ``resume``)."""
+                  resume: bool = False, allow_config_change: bool = False,
+                  should_stop=None) -> RunOutcome:
+    """Run ``config`` into folder ``out`` (or continue it with ``resume``).
+
+    ``should_stop``: called after each finished day; a signal number it
+    returns ends the run as that signal would (see below).
+
+    Holds the folder's writer lock (:mod:`tcallus.io.lock`) throughout: a
+    second writer raises :class:`~tcallus.io.lock.FolderLockedError` before
+    touching any file. An interrupt (:class:`~tcallus.errors.RunInterrupted`,
+    Ctrl-C, SIGTERM, SIGHUP) keeps the finished days, drops the day in
+    flight, writes ``"status": "interrupted"`` with the resume command and is
+    re-raised.
+    """
     out = Path(out)
+    with folder_lock(out, command=command_line):
+        return _run_locked(config, out, command_line, quiet, label, simulation, resume,
+                           allow_config_change, should_stop)
+
+
+def _run_locked(config, out: Path, command_line, quiet, label, simulation, resume,
+                allow_config_change, should_stop) -> RunOutcome:
     changes = {}
     if resume:
         config, changes = _prepare_resume(config, out, allow_config_change)
     elif (out / "history.csv").exists() or (out / CHECKPOINT).exists():
         raise RunFolderError(f"{out} already holds a run; continue it with --resume {out} "
                              "or choose another --out")
+    if simulation is None:
+        check_run(config, out)  # an absurd step count, memory or size stops here, before day 0
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
@@ -215,14 +269,17 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
     prog = Progress(config.model.max_days, label=label, quiet=quiet,
                     initial=0 if state is None else state.day + 1)
     t0 = time.perf_counter()
-    status, error = "failed", None
+    status, error, interrupt = "failed", None, {}
     try:
         if state is not None and (state.day >= config.model.max_days or sim.settled(state)):
             log.info("run already complete at day %d", state.day)
         else:
             try:
                 try:
-                    state = sim.run([hist, writer, prog], state=state)
+                    observers = [hist, writer, prog]
+                    if should_stop is not None:
+                        observers.append(StopCheck(should_stop))
+                    state = sim.run(observers, state=state)
                     writer.finish()
                 except BaseException:
                     writer.close(raise_errors=False)  # save the day in flight, keep this error
@@ -236,8 +293,19 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
                     f"{': ' + str(exc.filename) if exc.filename else ''}); "
                     + (f"the last finished day on disk is day {last}" if last is not None
                        else "no day was finished")
-                    + f"; free space and continue with: tcallus run --resume {out}") from exc
+                    + f"; {_io_cause(exc)} and continue with: tcallus run --resume {out}") from exc
         status = "finished"
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (tcallus.io.signals)
+        import signal
+
+        status = "interrupted"
+        interrupt = {"interrupted_by": signal.Signals(signal_of(exc)).name,
+                     "resume_command": f"tcallus run --resume {out}"}
+        last = writer.last_day if writer.last_day is not None else (
+            None if state is None else state.day)
+        if last is not None:  # the day in flight: no checkpoint, so no row and no files
+            _truncate_to(out, last)
+        raise
     except BaseException as exc:
         error = f"{type(exc).__name__}: {exc}" if not str(exc).startswith("day") else str(exc)
         raise
@@ -250,6 +318,7 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
                  "tcallus_version": __version__, "config_hash": config.hash()}
         if error:
             extra["error"] = error
+        extra.update(interrupt)
         if changes:
             extra["resumed_with_changes"] = {k: [a, b] for k, (a, b) in changes.items()}
         bridged = state.bridged_day if state is not None else None
@@ -259,7 +328,7 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
         except OSError as exc:  # e.g. still no space: the folder keeps status "running"
             log.error("could not write %s/summary.json: %s", out, exc)
     if config.output.figures and rows:
-        write_figures(out, sim, label)
+        write_figures(out, sim, label)  # not reached after an interrupt (re-raised above)
     log.info("run %s: %s", status, {k: v for k, v in summary.items() if k != "error"})
     return RunOutcome(folder=out, summary=summary, rows=rows, simulation=sim)
 

@@ -4,7 +4,7 @@
 
     DIR/sweep.toml        copy of the sweep file
     DIR/cases.csv         index: case (= folder name), config_hash, varied values
-    DIR/case_NNNN_.../    one ``tcallus run`` folder per case (+ sweep_case.json, sweep.lock)
+    DIR/case_NNNN_.../    one ``tcallus run`` folder per case (+ sweep_case.json; .tcallus.lock)
     DIR/results.csv       one row per case (see tcallus.sweep.results), rewritten as cases end
     DIR/figures/*.png     healing time against each varied key, IFS curves coloured by it
     DIR/sweep.json        one entry per session: engine, workers, counts, wall time
@@ -25,6 +25,7 @@ from __future__ import annotations
 import datetime
 import json
 import logging
+import os
 import sys
 import threading
 import time
@@ -228,6 +229,7 @@ def run_sweep(spec: SweepSpec, out, *, client=None, scheduler: str | None = None
     own: list = []
     progress = None
     futures: dict = {}
+    stop_event = f"tcallus-stop-{spec.name}-{os.getpid()}-{time.time_ns()}"
     try:
         if pending:
             if client is None:
@@ -238,10 +240,12 @@ def run_sweep(spec: SweepSpec, out, *, client=None, scheduler: str | None = None
             progress = SweepProgress(len(spec.cases), done=skipped, quiet=quiet, label=spec.name)
             _run_pending(client, spec, out, pending, rows, progress, futures, save_rows,
                          threads=threads, arch=arch, retries=retries, rerun_changed=rerun_changed,
-                         command_line=command_line)
+                         command_line=command_line, stop_event=stop_event)
         save_rows()
-    except BaseException:
+    except BaseException as exc:
         if futures and client is not None:
+            if isinstance(exc, KeyboardInterrupt):  # SIGINT/SIGTERM/SIGHUP: stop the cases cleanly
+                _stop_cases(client, futures, stop_event, rows, spec, out)
             try:
                 client.cancel(list(futures))
             except Exception:  # noqa: BLE001 - shutting down anyway
@@ -328,8 +332,32 @@ def _start(scheduler, workers, threads, retries, n_pending, dashboard=None):
     return client, [client, cluster], n
 
 
+#: seconds the client waits for running cases to finish their day after a stop signal
+STOP_GRACE_SECONDS = 60.0
+
+
+def _stop_cases(client, futures, stop_event, rows, spec, out) -> None:
+    """Ask every case to stop after its day in flight (Dask ``Event``), wait up to
+    :data:`STOP_GRACE_SECONDS`, and record what they returned (``interrupted``)."""
+    from distributed import Event, wait
+
+    log.warning("stopping the sweep: the running cases end after their current day")
+    try:
+        Event(stop_event, client=client).set()
+        wait(list(futures), timeout=STOP_GRACE_SECONDS)
+    except Exception as exc:  # noqa: BLE001 - e.g. the grace ran out: cancel the rest
+        log.warning("not every case stopped within %.0f s: %s", STOP_GRACE_SECONDS, exc)
+    by_name = {c.name: c for c in spec.cases}
+    for fut, name in futures.items():
+        if fut.status == "finished":
+            try:
+                rows[name] = case_row(by_name[name], out / name, spec.result_days, fut.result())
+            except Exception:  # noqa: BLE001
+                pass
+
+
 def _run_pending(client, spec, out, pending, rows, progress, futures, save_rows, *, threads, arch,
-                 retries, rerun_changed, command_line):
+                 retries, rerun_changed, command_line, stop_event=None):
     from distributed import as_completed
 
     def on_event(event):
@@ -354,6 +382,7 @@ def _run_pending(client, spec, out, pending, rows, progress, futures, save_rows,
         for c in pending:
             payload = {"case": c.name, "folder": str(out / c.name), "config": c.config.to_dict(),
                        "arch": arch, "threads": threads, "rerun_changed": rerun_changed,
+                       "stop_event": stop_event,
                        "command_line": f"{command_line} (case {c.name})".strip()}
             fut = client.submit(run_case, payload, key=f"tcallus-{spec.name}-{c.name}-"
                                 f"{c.config_hash[:12]}", retries=retries, priority=-c.index,

@@ -4,9 +4,10 @@
 process (or directly, for a serial run), and
 
 * initialises Taichi once per process (:func:`ensure_runtime`);
-* takes an exclusive lock on the case folder (``sweep.lock``, ``flock``: the
-  operating system drops it when a process dies), so a case is never
-  written by two processes, e.g. a retry while an orphaned worker still runs;
+* takes the run folder's writer lock (:mod:`tcallus.io.lock`, the one
+  ``tcallus run`` takes; ``flock``: the operating system drops it when a
+  process dies), waiting for a holder, so a case is never written by two
+  processes, e.g. a retry while an orphaned worker still runs;
 * looks at the folder (:func:`folder_state`): a finished run of the same
   configuration is skipped, a killed or failed one with a checkpoint is
   resumed (:func:`~tcallus.healing.runner.run_to_folder` with
@@ -15,7 +16,10 @@ process (or directly, for a serial run), and
 * records each attempt (worker, pid, start, seconds, status, error) in
   ``sweep_case.json`` next to the run's own files;
 * catches any error of the run and returns it as ``status = "failed"``, so
-  one bad case never stops the sweep.
+  one bad case never stops the sweep;
+* stops after the day in progress when the client sets the sweep's stop
+  event (the client got SIGINT/SIGTERM/SIGHUP): ``status = "interrupted"``,
+  resumable like any interrupted run.
 
 Start and end of each attempt are posted to the client as Dask events on
 topic :data:`TOPIC` (the progress bar's "running" count).
@@ -33,11 +37,13 @@ import time
 import traceback
 from pathlib import Path
 
+from ..io.lock import LOCK_NAME, folder_lock
+
 log = logging.getLogger(__name__)
 
 TOPIC = "tcallus-sweep"
 CASE_RECORD = "sweep_case.json"
-LOCK = "sweep.lock"
+LOCK = LOCK_NAME  # the run folder's writer lock, kept by clear_run
 #: the states of a case folder, see :func:`folder_state`
 STATES = ("new", "finished", "resumable", "restart", "changed")
 
@@ -131,27 +137,33 @@ def clear_run(folder: Path) -> None:
 
 @contextlib.contextmanager
 def case_lock(folder: Path, on_wait=None):
-    """Exclusive ``flock`` on ``folder/sweep.lock`` (no-op where fcntl is missing)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - Windows
+    """The run folder's writer lock (:func:`tcallus.io.lock.folder_lock`), waiting for a holder."""
+    with folder_lock(folder, wait=True, on_wait=on_wait, command="tcallus sweep case"):
         yield
-        return
-    with open(Path(folder) / LOCK, "a+") as fh:
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            if on_wait is not None:
-                on_wait()
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
-        try:
-            fh.seek(0)
-            fh.truncate()
-            fh.write(f"{socket.gethostname()} {os.getpid()} {_now()}\n")
-            fh.flush()
-            yield
-        finally:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def stop_checker(event_name: str | None, every: float = 1.0):
+    """``should_stop`` for :func:`~tcallus.healing.runner.run_to_folder` in a Dask task:
+    SIGTERM once the client has set the Dask ``Event`` ``event_name`` (checked at
+    most every ``every`` seconds; None without a name or outside a worker)."""
+    if not event_name or _worker() is None:
+        return None
+    import signal
+
+    from distributed import Event
+
+    ev = Event(event_name)
+    last = [0.0, False]
+
+    def should_stop():
+        now = time.monotonic()
+        if not last[1] and now - last[0] >= every:
+            last[0] = now
+            with contextlib.suppress(Exception):  # the client is gone: keep running
+                last[1] = bool(ev.is_set())
+        return int(signal.SIGTERM) if last[1] else None
+
+    return should_stop
 
 
 @contextlib.contextmanager
@@ -210,6 +222,11 @@ def run_case(payload: dict) -> dict:
     where = {"worker": getattr(w, "address", None), "host": socket.gethostname(), "pid": os.getpid()}
     out = {"case": name, "status": "failed", "action": None, "error": None, "seconds": 0.0,
            "summary": {}, **where}
+    should_stop = stop_checker(payload.get("stop_event"), every=0.0)
+    if should_stop is not None and should_stop():  # the sweep was stopped before this case began
+        out.update(status="interrupted", action="not started")
+        return out
+    should_stop = stop_checker(payload.get("stop_event"))
     with case_lock(folder, on_wait=lambda: _post({"case": name, "event": "waiting", **where})):
         config = Config.from_dict(payload["config"])
         h = config.hash()
@@ -238,9 +255,13 @@ def run_case(payload: dict) -> dict:
         try:
             ensure_runtime(payload.get("arch") or config.runtime.arch, payload.get("threads", 1))
             with _case_log(folder):
-                summary = _run(config, folder, payload, resume=state == "resumable")
+                summary = _run(config, folder, payload, resume=state == "resumable",
+                               should_stop=should_stop)
             status = summary.get("status", "failed")
             error = summary.get("error")
+        except KeyboardInterrupt:  # the sweep was stopped (SIGTERM/SIGINT at the client)
+            status, summary = "interrupted", read_summary(folder)
+            log.info("case %s interrupted after day %s", name, summary.get("days_run"))
         except Exception as exc:  # noqa: BLE001 - recorded and returned: the sweep goes on
             error = f"{type(exc).__name__}: {exc}"
             summary = read_summary(folder)
@@ -256,11 +277,12 @@ def run_case(payload: dict) -> dict:
         return out
 
 
-def _run(config, folder: Path, payload: dict, resume: bool) -> dict:
+def _run(config, folder: Path, payload: dict, resume: bool, should_stop=None) -> dict:
     from ..healing.checkpoint import CheckpointError
     from ..healing.runner import run_to_folder
 
-    kw = dict(command_line=payload.get("command_line", ""), quiet=True, label=payload["case"])
+    kw = dict(command_line=payload.get("command_line", ""), quiet=True, label=payload["case"],
+              should_stop=should_stop)
     if resume:
         try:
             return run_to_folder(config, folder, resume=True, **kw).summary

@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import InputError
 from ..grid import AxisymGrid
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
@@ -230,19 +231,19 @@ def parse_overrides(items: list[str]) -> dict[str, dict]:
     out: dict[str, dict] = {}
     for it in items or []:
         if "=" not in it:
-            raise ValueError(f"--set {it!r}: expected key=value")
+            raise InputError(f"--set {it!r}: expected key=value")
         key, val = it.split("=", 1)
         case, _, name = key.rpartition(".")
         case = case or "*"
         if case != "*" and case not in CASES:
-            raise ValueError(f"--set {it!r}: unknown case {case!r}; allowed: {', '.join(CASES)}")
+            raise InputError(f"--set {it!r}: unknown case {case!r}; allowed: {', '.join(CASES)}")
         if name not in DEFAULTS:
-            raise ValueError(f"--set {it!r}: unknown parameter {name!r}; allowed: {', '.join(DEFAULTS)}")
+            raise InputError(f"--set {it!r}: unknown parameter {name!r}; allowed: {', '.join(DEFAULTS)}")
         typ = _TYPES.get(name, float)
         try:
             out.setdefault(case, {})[name] = typ(val)
         except ValueError:
-            raise ValueError(f"--set {it!r}: {name} must be {typ.__name__}") from None
+            raise InputError(f"--set {it!r}: {name} must be {typ.__name__}") from None
     return out
 
 
@@ -259,7 +260,7 @@ def run_cases(names=None, overrides=None) -> list[Row]:
     rows: list[Row] = []
     for name in names or CASES:
         if name not in CASES:
-            raise ValueError(f"unknown verification case {name!r}; allowed: {', '.join(CASES)}")
+            raise InputError(f"unknown verification case {name!r}; allowed: {', '.join(CASES)}")
         fn, _ = CASES[name]
         p = case_params(name, overrides)
         log.info("verify %s: %s", name, p)

@@ -1,0 +1,188 @@
+"""Predicted cost of a run, checked before day 0.
+
+Every input that sets a step count or a size is turned into a prediction
+before any work starts, so that an absurd value stops at once with the key,
+the predicted count or memory and a hint, instead of a run that hangs or
+dies hours later:
+
+* ``cells.diffusion`` (with ``model.level`` / ``model.element_size``): the
+  explicit cell-diffusion step takes ``ceil(1 day / stable_dt)`` substeps a
+  day (:func:`tcallus.healing.diffusion.stable_dt`); refused above
+  :data:`MAX_DIFFUSION_SUBSTEPS_PER_DAY` substeps or
+  :data:`MAX_DIFFUSION_UPDATES_PER_DAY` cell updates a day;
+* ``model.level`` / ``model.element_size``: unknowns of the poroelastic
+  system and the solver's predicted peak memory against this machine's
+  available memory (the direct solver's nested-dissection fill, 11 n log2 n
+  values, or ~2 kB per unknown for the iterative solvers);
+* ``model.max_days`` with the output settings: the run folder's predicted
+  size against the free disk space;
+* ``loading.ramp_steps`` x ``model.max_days``: the number of linear solves,
+  logged with the other predictions.
+
+The checks use only the grid (cheap: milliseconds at level 3); no Taichi
+field is allocated. Costs per unit measured on the 2-core development box
+(see bench/README.md); they are bounds for refusing absurd inputs, not
+timings.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import InputError
+from . import geometry as geo
+from .diffusion import stable_dt
+
+log = logging.getLogger(__name__)
+
+#: explicit diffusion substeps per day beyond which a run is refused (D = 1e4
+#: mm^2/day at level 0 needs ~1.8e5 and runs at ~2 s a day; the paper's D at
+#: level 3 needs ~2.7e3)
+MAX_DIFFUSION_SUBSTEPS_PER_DAY = 1_000_000
+#: substeps x elements per day beyond which a run is refused (~5 ns per
+#: element update on one core: 1e11 is ~10 minutes a day)
+MAX_DIFFUSION_UPDATES_PER_DAY = 1e11
+SECONDS_PER_ELEMENT_UPDATE = 5e-9
+#: peak memory per unknown of the iterative solvers (bytes; conservative)
+ITERATIVE_BYTES_PER_UNKNOWN = 2048
+#: direct solver: factor values per unknown and log2(unknowns) (fitted at L2-L3),
+#: times the peak over the factor (step matrix, fronts)
+DIRECT_VALUES_PER_UNKNOWN_LOG = 11.0
+DIRECT_PEAK_OVER_FACTOR = 1.6
+#: run-folder bytes per element per saved day at full precision (npz + vtu; a
+#: 120-day level-0 run wrote 89 MB for 2,880 elements)
+OUTPUT_BYTES_PER_ELEMENT_DAY = 300
+#: share of the available memory / free disk a run may be predicted to use
+MEMORY_SHARE = 0.9
+DISK_SHARE = 0.95
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What a run is predicted to cost (before day 0)."""
+
+    elements: int
+    unknowns: int
+    diffusion_substeps_per_day: int
+    diffusion_seconds_per_day: float
+    linear_solves: int
+    solver: str
+    solver_memory_mb: float
+    output_mb: float
+
+    def describe(self) -> str:
+        return (f"{self.elements} elements, {self.unknowns} unknowns, "
+                f"{self.diffusion_substeps_per_day} diffusion substeps/day "
+                f"(~{self.diffusion_seconds_per_day:.2g} s/day), {self.linear_solves} linear "
+                f"solves, {self.solver} solver ~{self.solver_memory_mb:.0f} MB, "
+                f"run folder <= ~{self.output_mb:.0f} MB")
+
+
+def available_memory_mb() -> float:
+    """MemAvailable from /proc/meminfo (MB); total memory elsewhere, 16 GB if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            info = {ln.split(":")[0]: int(ln.split()[1]) for ln in f if ":" in ln}
+        return info.get("MemAvailable", info.get("MemTotal", 16 << 20)) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):  # pragma: no cover
+        return 16384.0
+
+
+def free_disk_mb(folder: Path) -> float:
+    p = Path(folder).resolve()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return shutil.disk_usage(p).free / 2**20
+    except OSError:  # pragma: no cover
+        return math.inf
+
+
+def _solver_memory_mb(name: str, n: int) -> tuple[str, float]:
+    direct = (DIRECT_PEAK_OVER_FACTOR * DIRECT_VALUES_PER_UNKNOWN_LOG * n
+              * math.log2(max(n, 2)) * 8 / 2**20)
+    iterative = ITERATIVE_BYTES_PER_UNKNOWN * n / 2**20
+    if name in ("direct", "taichi-ldlt"):
+        return name, direct
+    if name == "auto":  # the direct solver while it fits, as AutoSolver decides
+        return ("direct", direct) if direct <= 0.4 * available_memory_mb() else ("mg-gmres", iterative)
+    return name, iterative
+
+
+def predict(config) -> Prediction:
+    """The :class:`Prediction` of ``config`` (builds the grid only)."""
+    m, g = config.model, config.geometry
+    gm = geo.build_callus_model(
+        geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
+        far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
+    grid = gm.grid
+    elements = int(grid.nr * grid.nz)
+    unknowns = int(3 * (grid.nr + 1) * (grid.nz + 1))  # u_r, u_z, p per node (an upper bound)
+    D = float(config.diffusion_coefficient())
+    if D > 0:
+        dt = stable_dt(grid, D)
+        ratio = 1.0 / dt
+        substeps = int(min(math.ceil(ratio), 2**62)) if math.isfinite(ratio) else 2**62
+    else:
+        substeps = 0
+    solver, mem = _solver_memory_mb(config.solver.name, unknowns)
+    days = int(m.max_days) + 1
+    every = max(1, int(getattr(config.output, "fields_every", 1) or 1))
+    saved_days = min(days, math.ceil(days / every) + len(getattr(config.output, "map_days", ())) + 1)
+    out_mb = OUTPUT_BYTES_PER_ELEMENT_DAY * elements * saved_days / 2**20
+    return Prediction(elements=elements, unknowns=unknowns, diffusion_substeps_per_day=substeps,
+                      diffusion_seconds_per_day=substeps * elements * SECONDS_PER_ELEMENT_UPDATE,
+                      linear_solves=days * int(config.loading.ramp_steps), solver=solver,
+                      solver_memory_mb=mem, output_mb=out_mb)
+
+
+def check_run(config, folder: Path | None = None) -> Prediction:
+    """Refuse (:class:`~tcallus.errors.InputError`) a run whose predicted cost is absurd.
+
+    Returns the prediction (logged at INFO) when the run can go ahead.
+    """
+    p = predict(config)
+    D = config.diffusion_coefficient()
+    updates = p.diffusion_substeps_per_day * p.elements
+    if (p.diffusion_substeps_per_day > MAX_DIFFUSION_SUBSTEPS_PER_DAY
+            or updates > MAX_DIFFUSION_UPDATES_PER_DAY):
+        raise InputError(
+            f"cells.diffusion = {D:g} mm^2/day: the explicit cell-diffusion step would take "
+            f"{p.diffusion_substeps_per_day:.3g} substeps per day on this grid "
+            f"({p.elements} elements at model.level = {config.model.level}, "
+            f"~{p.diffusion_seconds_per_day:.3g} s a day; limit "
+            f"{MAX_DIFFUSION_SUBSTEPS_PER_DAY:.0e} substeps and "
+            f"{MAX_DIFFUSION_UPDATES_PER_DAY:.0e} element updates a day); "
+            "measured progenitor-cell diffusion coefficients are of order 0.1-10 mm^2/day "
+            "(the paper: 2.37, 0.34 for all origins): lower cells.diffusion "
+            "(0 = the paper's value) or model.level")
+    avail = available_memory_mb()
+    if p.solver_memory_mb > MEMORY_SHARE * avail:
+        hint = ("use solver.name = \"mg-gmres\" (memory linear in the unknowns) or a lower "
+                "model.level" if p.solver in ("direct", "taichi-ldlt") else
+                "lower model.level or raise model.element_size")
+        raise InputError(
+            f"model.level = {config.model.level} (model.element_size = "
+            f"{config.model.element_size:g} mm): {p.unknowns} unknowns; the {p.solver} solver "
+            f"would need ~{p.solver_memory_mb:.0f} MB, this machine has {avail:.0f} MB "
+            f"available; {hint}")
+    if folder is not None:
+        free = free_disk_mb(folder)
+        if p.output_mb > DISK_SHARE * free:
+            raise InputError(
+                f"model.max_days = {config.model.max_days}: the run folder {folder} would grow "
+                f"to ~{p.output_mb:.0f} MB with the output settings, and {free:.0f} MB are free "
+                "there; raise output.fields_every, set output.vtk = false, or choose another "
+                "--out")
+        if p.output_mb > 0.5 * free:
+            log.warning("the run folder may take ~%.0f MB of the %.0f MB free", p.output_mb, free)
+    log.info("predicted cost: %s", p.describe())
+    return p
