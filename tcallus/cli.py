@@ -42,6 +42,7 @@ def _setup_logging(args, folder: Path | None = None) -> None:
         except OSError as exc:
             raise InputError(f"run folder {folder}: cannot create or write it "
                              f"({exc.strerror or exc})") from None
+        fh.tcallus_run_log = True  # where an internal error's traceback goes
         fh.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
         fh.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
         root.addHandler(fh)
@@ -94,9 +95,16 @@ def cmd_run(args) -> int:
         extra.append(f"model.max_days={args.days}")
     if args.resume:
         out = args.resume
-        if not out.is_dir():
-            raise InputError(f"--resume {out}: no such run folder")
-        cfg = _load(args, extra) if (args.config or args.sets or extra or args.preset) else None
+        if not (out / "config.toml").exists():
+            raise InputError(f"--resume {out}: no config.toml (not a tcallus run folder)")
+        if args.config or args.preset:
+            raise InputError("--resume takes the run's own config.toml; change single keys "
+                             "with --set (and --allow-config-change), not --config/--preset")
+        cfg = None
+        if args.sets or extra:  # on top of the run's own configuration
+            from .config import load_config
+
+            cfg = load_config(out / "config.toml", list(args.sets) + extra)
     else:
         cfg = _load(args, extra)
         out = args.out or Path("runs") / f"{cfg.model.origin}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -108,10 +116,7 @@ def cmd_run(args) -> int:
         if args.resume:
             from .config import load_config
 
-            saved = out / "config.toml"
-            if not saved.exists():
-                raise InputError(f"--resume {out}: no config.toml (not a tcallus run folder)")
-            cfg_for_runtime = cfg if cfg is not None else load_config(saved)
+            cfg_for_runtime = cfg if cfg is not None else load_config(out / "config.toml")
         else:
             cfg_for_runtime = cfg
         _setup_logging(args, out)
@@ -246,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _log_files() -> list[str]:
     return [h.baseFilename for h in logging.getLogger().handlers
-            if isinstance(h, logging.FileHandler)]
+            if getattr(h, "tcallus_run_log", False)]
 
 
 def _report_internal_error(exc: BaseException) -> str:
@@ -260,7 +265,7 @@ def _report_internal_error(exc: BaseException) -> str:
         paths = [str(Path(tempfile.gettempdir()) /
                      f"tcallus-crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log")]
     for h in logging.getLogger().handlers:
-        if isinstance(h, logging.FileHandler):
+        if getattr(h, "tcallus_run_log", False):
             h.flush()
     for path in paths:
         try:
