@@ -16,7 +16,7 @@ import taichi as ti
 log = logging.getLogger(__name__)
 
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "opengl", "gpu")
-_state: dict = {"arch": None, "threads": None}
+_state: dict = {"arch": None, "threads": None, "actual": None}
 
 
 def default_cache_dir() -> str:
@@ -58,12 +58,29 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     )
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
+    if arch != "cpu":
+        kwargs["log_level"] = ti.ERROR  # Taichi's own fallback warning: ours below is one line
     with contextlib.redirect_stdout(io.StringIO()) as banner:  # "[Taichi] Starting on arch=..."
         ti.init(**kwargs)
     log.debug(banner.getvalue().strip())
-    _state.update(arch=arch, threads=threads)
-    log.info("taichi initialised: arch=%s threads=%s", arch, threads)
-    return arch
+    actual = _arch_in_use()
+    _state.update(arch=arch, threads=threads, actual=actual)
+    if arch not in ("cpu", "gpu") and actual != arch or arch == "gpu" and actual == "cpu":
+        log.warning("--arch %s: no such device or driver here; Taichi runs on the CPU", arch)
+    log.info("taichi initialised: arch=%s (asked for %s) threads=%s", actual, arch, threads)
+    return actual
+
+
+#: Taichi's names of its backends -> ours
+_CPU_ARCHS = {"x64", "arm64", "cpu"}
+
+
+def _arch_in_use() -> str:
+    """The backend Taichi really runs on (it falls back to the CPU silently)."""
+    from taichi.lang import impl
+
+    name = str(impl.current_cfg().arch).rsplit(".", 1)[-1]
+    return "cpu" if name in _CPU_ARCHS else name
 
 
 def ensure_init() -> None:
@@ -73,6 +90,12 @@ def ensure_init() -> None:
 
 
 def current_arch() -> str | None:
+    """The backend in use (``cpu`` after a fallback from an absent GPU); None before init."""
+    return _state["actual"]
+
+
+def requested_arch() -> str | None:
+    """The ``arch`` given to :func:`init`."""
     return _state["arch"]
 
 

@@ -3,7 +3,10 @@ import json
 import os
 import subprocess
 import sys
-import tomllib
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # Python 3.9-3.10 (pyproject allows >= 3.9)
+    import tomli as tomllib
 
 import pytest
 
@@ -69,3 +72,18 @@ def test_run_and_plot(tmp_path):
     r = tcallus("plot", str(out))
     assert r.returncode == 0, r.stderr
     assert (out / "figures" / "ifs.png").exists()
+
+
+def test_absent_gpu_is_one_warning_and_the_arch_used_is_recorded(tmp_path):
+    out = tmp_path / "g"
+    r = tcallus("run", "--arch", "cuda", "--days", "1", "--out", str(out), "--origin", "soft_tissue",
+                "--set", "model.element_size=1.0", "--set", "output.vtk=false",
+                "--set", "output.figures=false", "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["arch_requested"] == "cuda"
+    log = (out / "tcallus.log").read_text()
+    assert f"taichi initialised: arch={s['arch']} (asked for cuda)" in log
+    if s["arch"] == "cpu":  # no CUDA on this machine: one line says so, nothing else
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and "--arch cuda" in lines[0] and "CPU" in lines[0], r.stderr

@@ -1,6 +1,9 @@
 """End-to-end tests of the healing loop (coarse grid, few days)."""
 import json
-import tomllib
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # Python 3.9-3.10 (pyproject allows >= 3.9)
+    import tomli as tomllib
 
 import numpy as np
 import pytest

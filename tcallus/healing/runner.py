@@ -21,6 +21,7 @@ from .. import __version__
 from ..errors import InputError, signal_of
 from ..io.lock import folder_lock
 from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
+from ..runtime import cpu_threads, current_arch, requested_arch
 from .preflight import check_run
 from .output import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
                      write_pvd, write_summary)
@@ -262,7 +263,6 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
     hist = HistoryWriter(out / "history.csv")
     fw = FieldWriter(out, every=config.output.fields_every, vtk=config.output.vtk,
                      always_days=config.output.map_days)
-    from ..runtime import cpu_threads
 
     # on a worker thread unless the run was given one thread (--threads 1)
     writer = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
@@ -315,7 +315,8 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
         extra = {"origin": config.model.origin, "diffusion_mm2_per_day": sim.D,
                  "elements_active": int(sim.grid.n_active), "dofs": int(sim.poro.system.n),
                  "wall_seconds_this_session": time.perf_counter() - t0,
-                 "tcallus_version": __version__, "config_hash": config.hash()}
+                 "tcallus_version": __version__, "config_hash": config.hash(),
+                 "arch": current_arch(), "arch_requested": requested_arch()}
         if error:
             extra["error"] = error
         extra.update(interrupt)
