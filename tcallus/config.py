@@ -602,9 +602,19 @@ class OutputConfig(_Section):
 
     _prefix = "output"
 
-    fields_every: int = param(1, "Write the element and nodal fields (npz, and VTK if enabled) "
-                              "every this many days; 0 = only the last day.", "days", min=0)
+    fields_every: int = param(5, "Save the element and nodal fields (fields/day_NNNN.npz) every "
+                              "this many days, besides day 0, the map days and the last day "
+                              "(always saved); 0 = only those.", "days", min=0)
     vtk: bool = param(True, "Also write the fields as VTK (.vtu) files for ParaView.")
+    vtk_every: int = param(10, "Write the VTK files (vtk/day_NNNN.vtu) every this many days, "
+                           "besides day 0, the map days and the last day; 0 = only those.",
+                           "days", min=0)
+    precision: str = param("float32", "Storage precision of the saved fields (npz and vtu); "
+                           "the resume checkpoint (state/) is always float64.",
+                           choices=("float32", "float64"))
+    full: bool = param(False, "Save every day's fields (npz and vtu) in float64, whatever "
+                       "fields_every, vtk_every and precision say (about 0.7 MB a day at "
+                       "level 0, 11 MB at level 2).")
     figures: bool = param(True, "Draw the figures (tissue maps, IFS and stimulus histories) at "
                           "the end of the run.")
     map_days: tuple[int, ...] = param((1, 2, 5, 11, 15, 20, 30, 60),

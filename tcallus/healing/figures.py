@@ -3,6 +3,8 @@
 * :func:`plot_tissue_maps`: dominant tissue per element on chosen days (paper Fig. 6);
   colour saturation shows the fraction of the dominant tissue (lighter green:
   less bone), as in the paper.
+* :func:`animate_tissue_maps`: the same map over the saved days, as a GIF
+  (matplotlib's animation with the Pillow writer).
 * :func:`plot_ifs`: interfragmentary strain against day, one curve per run (Fig. 9).
 * :func:`plot_probe_stimuli`: octahedral shear strain and fluid velocity at
   the probe points against day (Figs 7-8).
@@ -10,7 +12,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -95,6 +97,51 @@ def plot_tissue_maps(maps: Sequence[tuple[int, Mapping]], r_nodes, z_nodes, regi
         fig.suptitle(title, fontsize=10)
     fig.subplots_adjust(left=0.06, right=0.84, bottom=0.12, top=0.86, wspace=0.3)
     return _save(fig, path)
+
+
+def animate_tissue_maps(days: Sequence[int], fractions: Callable[[int], Mapping], r_nodes,
+                        z_nodes, region, path, title: str | None = None,
+                        z_max: float | None = None, fps: float = 4.0, max_frames: int = 60,
+                        dpi: int = 72) -> Path:
+    """GIF of the tissue map, one frame per day of ``days`` (at most ``max_frames``,
+    evenly spread, first and last day always in); ``fractions(day)`` loads a
+    day's fractions when its frame is drawn, so the days are never all in
+    memory. One mesh whose colours change per frame, drawn once per frame
+    through matplotlib's :class:`~matplotlib.animation.PillowWriter`."""
+    from matplotlib.animation import PillowWriter
+
+    days = list(days)
+    if len(days) > max_frames:
+        idx = np.unique(np.linspace(0, len(days) - 1, max_frames).round().astype(int))
+        days = [days[i] for i in idx]
+    region = np.asarray(region)
+    # axes 3.2 in high, as wide as the equal aspect needs, the legend to the right
+    z_top = z_max or float(z_nodes[-1])
+    ax_w = float(np.clip(3.2 * (r_nodes[-1] - r_nodes[0]) / (z_top - z_nodes[0]), 1.5, 6.0))
+    w, h = ax_w + 0.7 + 1.6, 3.2 + 0.9
+    fig = Figure(figsize=(w, h), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    fig.legend(handles=tissue_legend_handles(), loc="center right", fontsize=7, frameon=False)
+    fig.subplots_adjust(left=0.7 / w, right=(0.7 + ax_w) / w, bottom=0.55 / h, top=3.75 / h)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = PillowWriter(fps=fps)
+    mesh = None
+    with writer.saving(fig, str(path), dpi):
+        for day in days:
+            fr = fractions(day)
+            label = f"{title + ': ' if title else ''}day {day}"
+            if mesh is None:
+                draw_tissue_map(ax, r_nodes, z_nodes, region, fr, title=label)
+                mesh = ax.collections[-1]
+                if z_max:
+                    ax.set_ylim(0, z_max)
+            else:
+                mesh.set_array(np.transpose(tissue_rgb(region, fr), (1, 0, 2)))
+                ax.set_title(label, fontsize=9)
+            writer.grab_frame()
+    return path
 
 
 def plot_ifs(curves: Mapping[str, tuple[Sequence[float], Sequence[float]]], path,

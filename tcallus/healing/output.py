@@ -5,13 +5,23 @@ A run folder holds::
     config.toml        resolved configuration, tcallus version, command line
     history.csv        one row per finished day (appended and flushed daily)
     summary.json       ifs_initial, day IFS < 0.01, bridging day, days run, status
-    fields/day_NNNN.npz per-element and nodal fields of the day (see below)
+    fields/day_NNNN.npz per-element and nodal fields of the saved days (see below)
     vtk/day_NNNN.vtu   the same fields for ParaView (meshio), vtk/healing.pvd time series
-    figures/*.png      tissue maps, IFS, probe stimuli (written at the end)
+    state/             the resume checkpoint of the last finished day (always float64)
+    figures/*.png      tissue maps, IFS, probe stimuli, figures/tissue_maps.gif (at the end)
 
-Units of the fields: lengths and displacements mm, pressure and stresses MPa,
-E MPa, permeability mm^4/(N s), fluid velocity um/s, strains and fractions
-dimensionless, cell density in units of n_max.
+Which days are saved (:meth:`FieldWriter.from_config`, ``[output]`` of the
+config): day 0, the tissue-map days (``output.map_days``), the last day and
+every ``output.fields_every``-th day (npz) / ``output.vtk_every``-th day (vtu),
+stored as ``output.precision`` (float32 by default: the figures, ``tcallus
+plot`` and ParaView need no more); ``output.full = true`` saves every day in
+float64. history.csv holds every day whatever is saved.
+
+Units of the saved arrays (:data:`FIELD_UNITS`; each npz also carries them as
+the JSON string ``units``): lengths and displacements mm, pressure and
+stresses MPa, E MPa, permeability mm^4/(N s), fluid velocity and Darcy flux
+um/s, strains, stimulus and fractions dimensionless, cell density in units
+of n_max, IFS dimensionless.
 """
 from __future__ import annotations
 
@@ -28,6 +38,31 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 NODAL_FIELDS = ("u_r", "u_z", "p")
+#: the grid and bookkeeping arrays of each npz, kept at their own dtype
+GRID_ARRAYS = ("r_nodes", "z_nodes", "region", "active", "day", "ifs")
+PRECISIONS = {"float32": np.float32, "float64": np.float64}
+
+#: unit of every saved array (npz key, vtu array name); "-" = dimensionless
+FIELD_UNITS = {
+    "r_nodes": "mm", "z_nodes": "mm", "region": "region code (tcallus.healing.geometry)",
+    "active": "bool", "day": "day", "ifs": "-",
+    "cells": "n_max (cell density / cells.n_max)", "E": "MPa", "nu": "-",
+    "permeability_mm4": "mm^4/(N s)", "porosity": "-", "stimulus": "-",
+    "tissue_code": "TissueCode (tcallus.healing.tissues)",
+    "octahedral_shear_strain": "-", "darcy_flux_um_s": "um/s",
+    "interstitial_velocity_um_s": "um/s", "fluid_velocity_um_s": "um/s",
+    "pore_pressure_mpa": "MPa", "hydrostatic_stress_mpa": "MPa",
+    "u_r": "mm", "u_z": "mm", "p": "MPa", "displacement": "mm",
+}
+
+
+def field_unit(name: str) -> str:
+    """Unit of a saved array: :data:`FIELD_UNITS`, ``fraction_*`` and ``eps_*`` dimensionless."""
+    if name in FIELD_UNITS:
+        return FIELD_UNITS[name]
+    if name.startswith(("fraction_", "eps_")):
+        return "-"
+    return "see docs/model.md"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -81,52 +116,93 @@ def read_history(path: Path) -> list[dict]:
 
 
 class FieldWriter:
-    """Per-day ``.npz`` fields and ParaView ``.vtu`` files with a ``.pvd`` series."""
+    """Per-day ``.npz`` fields and ParaView ``.vtu`` files with a ``.pvd`` series.
 
-    def __init__(self, folder: Path, every: int = 1, vtk: bool = True, always_days=()):
+    Saves day 0, ``always_days`` (the tissue-map days), the last day
+    (:meth:`finish`) and every ``every``-th day (npz) / ``vtk_every``-th day
+    (vtu; None = ``every``); 0 = none besides those. Float arrays of the
+    fields are stored as ``precision`` (the grid coordinates stay float64).
+    """
+
+    def __init__(self, folder: Path, every: int = 1, vtk: bool = True, always_days=(),
+                 vtk_every: int | None = None, precision: str = "float64"):
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision={precision!r}; allowed: {', '.join(PRECISIONS)}")
         self.folder = Path(folder)
         self.every = int(every)
+        self.vtk_every = self.every if vtk_every is None else int(vtk_every)
         self.vtk = bool(vtk)
         self.always = set(int(d) for d in always_days)
+        self.dtype = PRECISIONS[precision]
         (self.folder / "fields").mkdir(parents=True, exist_ok=True)
         if self.vtk:
             (self.folder / "vtk").mkdir(parents=True, exist_ok=True)
         self._last = None
 
-    def wants(self, day: int) -> bool:
-        return day == 0 or day in self.always or (self.every > 0 and day % self.every == 0)
+    @classmethod
+    def from_config(cls, folder: Path, output) -> "FieldWriter":
+        """The writer of an ``[output]`` section (:class:`tcallus.config.OutputConfig`);
+        ``output.full``: every day, float64."""
+        if output.full:
+            return cls(folder, every=1, vtk=output.vtk, always_days=output.map_days,
+                       vtk_every=1, precision="float64")
+        return cls(folder, every=output.fields_every, vtk=output.vtk,
+                   always_days=output.map_days, vtk_every=output.vtk_every,
+                   precision=output.precision)
 
-    def on_day(self, sim, result) -> None:
-        self.remember(sim, result)
-        if self.wants(result.day):
-            self.write(sim, result)
+    def _due(self, day: int, every: int) -> bool:
+        return day == 0 or day in self.always or (every > 0 and day % every == 0)
+
+    def wants_fields(self, day: int) -> bool:
+        return self._due(day, self.every)
+
+    def wants_vtk(self, day: int) -> bool:
+        return self.vtk and self._due(day, self.vtk_every)
+
+    def wants(self, day: int) -> bool:
+        """Whether :meth:`write` has anything to write on ``day``."""
+        return self.wants_fields(day) or self.wants_vtk(day)
 
     def remember(self, sim, result) -> None:
         """Keep the latest day, for :meth:`finish`."""
         self._last = (sim, result)
 
     def finish(self) -> None:
-        """Write the last day if it was skipped by ``every``."""
+        """Write the last day's files that ``every`` / ``vtk_every`` skipped."""
         if self._last is not None:
             sim, result = self._last
-            if not (self.folder / "fields" / f"day_{result.day:04d}.npz").exists():
-                self.write(sim, result)
+            name = f"day_{result.day:04d}"
+            self.write(sim, result, fields=not (self.folder / "fields" / f"{name}.npz").exists(),
+                       vtk=self.vtk and not (self.folder / "vtk" / f"{name}.vtu").exists())
 
-    def write(self, sim, result) -> None:
+    def write(self, sim, result, fields: bool | None = None, vtk: bool | None = None) -> None:
+        """The day's npz and vtu (None: as :meth:`wants_fields` / :meth:`wants_vtk` say)."""
+        fields = self.wants_fields(result.day) if fields is None else fields
+        vtk = self.wants_vtk(result.day) if vtk is None else vtk
         g = sim.grid
-        arrays = {"r_nodes": g.r_nodes, "z_nodes": g.z_nodes, "region": sim.region,
-                  "active": g.active, "day": np.array(result.day), "ifs": np.array(result.ifs)}
-        arrays.update({k: np.asarray(v) for k, v in result.fields.items()})
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
-        atomic_write_bytes(self.folder / "fields" / f"day_{result.day:04d}.npz", buf.getvalue())
-        if self.vtk:
-            write_vtu(self.folder / "vtk" / f"day_{result.day:04d}.vtu", g, sim.region, result.fields)
+        data = {k: _stored(v, self.dtype) for k, v in result.fields.items()}
+        if fields:
+            arrays = {"r_nodes": g.r_nodes, "z_nodes": g.z_nodes, "region": sim.region,
+                      "active": g.active, "day": np.array(result.day), "ifs": np.array(result.ifs)}
+            arrays.update(data)
+            arrays["units"] = np.array(json.dumps({k: field_unit(k) for k in arrays}))
+            buf = io.BytesIO()
+            np.savez_compressed(buf, **arrays)
+            atomic_write_bytes(self.folder / "fields" / f"day_{result.day:04d}.npz", buf.getvalue())
+        if vtk:
+            write_vtu(self.folder / "vtk" / f"day_{result.day:04d}.vtu", g, sim.region, data)
             write_pvd(self.folder / "vtk")
 
 
+def _stored(value, dtype) -> np.ndarray:
+    """A field as saved: float arrays in ``dtype``, others unchanged."""
+    v = np.asarray(value)
+    return v.astype(dtype, copy=False) if np.issubdtype(v.dtype, np.floating) else v
+
+
 def write_vtu(path: Path, grid, region, fields: dict) -> None:
-    """Active elements as VTK quads (r -> x, z -> y) with cell and point data."""
+    """Active elements as VTK quads (r -> x, z -> y) with cell and point data
+    (floats in the dtype of ``fields``; units: :data:`FIELD_UNITS`)."""
     import meshio
 
     R, Z = grid.node_coords()
@@ -140,9 +216,9 @@ def write_vtu(path: Path, grid, region, fields: dict) -> None:
         if k in NODAL_FIELDS:
             point_data[k] = v.ravel()
         elif v.size == grid.n_elements:
-            cell_data[k] = [v.ravel()[act].astype(np.float32)]  # ParaView: f32 halves the size
-    point_data["displacement"] = np.stack(
-        [np.asarray(fields["u_r"]).ravel(), np.asarray(fields["u_z"]).ravel(), np.zeros(R.size)], axis=1)
+            cell_data[k] = [v.ravel()[act]]
+    u_r, u_z = (np.asarray(fields[k]).ravel() for k in ("u_r", "u_z"))
+    point_data["displacement"] = np.stack([u_r, u_z, np.zeros_like(u_r)], axis=1)
     mesh = meshio.Mesh(pts, [("quad", cells)], point_data=point_data, cell_data=cell_data)
     tmp = Path(path).with_name("." + Path(path).name + ".tmp")  # never matches day_*.vtu
     try:

@@ -1,11 +1,14 @@
 """``tcallus plot DIR``: regenerate a run folder's figures from its saved files.
 
-Reads ``history.csv`` and ``fields/day_*.npz`` only (no recomputation, no
-Taichi): tissue maps of the saved days (Fig. 6 style), IFS against day
-(Fig. 9) and probe stimuli (Figs 7-8).
+Reads ``history.csv``, ``config.toml`` and ``fields/day_*.npz`` only (no
+recomputation, no Taichi): tissue maps of the map days (Fig. 6 style), their
+animation over every saved day (``tissue_maps.gif``), IFS against day
+(Fig. 9) and probe stimuli (Figs 7-8). Works from a lean folder (fields of
+some days only, float32): the map days and the last day are always saved.
 """
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +17,11 @@ from . import figures
 from .output import read_history
 from .regulation import FRACTION_NAMES
 
+log = logging.getLogger(__name__)
+
 
 def load_day(folder: Path, day: int) -> dict:
-    """Fields of one saved day as a dict of arrays."""
+    """Fields of one saved day as a dict of arrays (units: ``output.FIELD_UNITS``)."""
     f = Path(folder) / "fields" / f"day_{day:04d}.npz"
     if not f.exists():
         raise FileNotFoundError(f"{f}: no saved fields for day {day}")
@@ -29,8 +34,32 @@ def saved_days(folder: Path) -> list[int]:
                   if p.stem[4:].isdigit())
 
 
+def run_settings(folder: Path) -> dict:
+    """``map_days``, ``origin`` and ``z_max`` (mm: 2.5 external callus half-lengths)
+    from the folder's config.toml; read leniently (keys missing in a folder of
+    another tcallus version are None), since plotting validates nothing."""
+    from ..config import tomllib
+
+    path = Path(folder) / "config.toml"
+    cfg = tomllib.loads(path.read_text()) if path.exists() else {}
+    half = cfg.get("geometry", {}).get("external_callus_half_length")
+    return {"map_days": cfg.get("output", {}).get("map_days"),
+            "origin": cfg.get("model", {}).get("origin"),
+            "z_max": 2.5 * half if half else None}
+
+
+def fractions_of(z: dict) -> dict:
+    return {t: z[f"fraction_{t}"] for t in FRACTION_NAMES}
+
+
 def replot(folder: Path, map_days=None, max_maps: int = 8, title: str | None = None,
-           z_max: float | None = None) -> list[Path]:
+           z_max: float | None = None, animation: bool = True) -> list[Path]:
+    """Write the figures of run folder ``folder``; returns their paths.
+
+    ``map_days`` None: the run's ``output.map_days`` that are saved plus the
+    last saved day, else (no config.toml) ``max_maps`` saved days evenly
+    spread. ``animation``: also ``figures/tissue_maps.gif`` of every saved day.
+    """
     folder = Path(folder)
     hist = folder / "history.csv"
     if not hist.exists():
@@ -41,20 +70,28 @@ def replot(folder: Path, map_days=None, max_maps: int = 8, title: str | None = N
     days = saved_days(folder)
     if not days:
         raise FileNotFoundError(f"{folder}/fields: no saved day_*.npz fields")
+    settings = run_settings(folder)
+    title = title or settings["origin"] or folder.name
+    if map_days is None and settings["map_days"] is not None:
+        map_days = [d for d in settings["map_days"] if d in days]
+        if days[-1] not in map_days:
+            map_days.append(days[-1])
     if map_days is None:
         idx = np.unique(np.linspace(0, len(days) - 1, min(max_maps, len(days))).round().astype(int))
         map_days = [days[i] for i in idx]
-    maps = []
-    grid = None
-    for d in map_days:
-        z = load_day(folder, d)
-        grid = z
-        maps.append((d, {t: z[f"fraction_{t}"] for t in FRACTION_NAMES}))
+    grid = load_day(folder, days[-1])
+    if z_max is None and settings["z_max"]:
+        z_max = min(float(grid["z_nodes"][-1]), settings["z_max"])
+    maps = [(d, fractions_of(load_day(folder, d))) for d in map_days]
     fig_dir = folder / "figures"
     out = [figures.plot_tissue_maps(maps, grid["r_nodes"], grid["z_nodes"], grid["region"],
                                     fig_dir / "tissue_maps.png",
-                                    title=f"Tissue maps: {title or folder.name}", z_max=z_max)]
-    out.append(figures.plot_ifs({title or folder.name: ([r["day"] for r in rows], [r["ifs"] for r in rows])},
+                                    title=f"Tissue maps: {title}", z_max=z_max)]
+    if animation:
+        out.append(figures.animate_tissue_maps(
+            days, lambda d: fractions_of(load_day(folder, d)), grid["r_nodes"], grid["z_nodes"],
+            grid["region"], fig_dir / "tissue_maps.gif", title=title, z_max=z_max))
+    out.append(figures.plot_ifs({title: ([r["day"] for r in rows], [r["ifs"] for r in rows])},
                                 fig_dir / "ifs.png"))
     probes = sorted({k[len("probe_"):-len("_gamma")] for k in rows[0]
                      if k.startswith("probe_") and k.endswith("_gamma")})

@@ -206,8 +206,7 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
     write_summary(out, {"status": "running", "origin": config.model.origin,
                         "last_finished_day": None if state is None else state.day})
     hist = HistoryWriter(out / "history.csv")
-    fw = FieldWriter(out, every=config.output.fields_every, vtk=config.output.vtk,
-                     always_days=config.output.map_days)
+    fw = FieldWriter.from_config(out, config.output)
     from ..runtime import cpu_threads
 
     # on a worker thread unless the run was given one thread (--threads 1)
