@@ -17,7 +17,8 @@ TIMING = {"seconds", "seconds_fe"}
 
 def small(days=4):
     return Config.default().replace(**{"model.origin": "soft_tissue", "model.max_days": days,
-                                       "model.element_size": 1.0, "output.figures": False})
+                                       "model.element_size": 1.0, "output.figures": False,
+                                       "output.full": True})  # every day written
 
 
 def rows(out):

@@ -8,7 +8,10 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
+
+from tcallus.config import Config
 
 ARGS = ["--origin", "soft_tissue", "--days", "30", "--set", "model.element_size=1.0",
         "--set", "output.figures=false", "--quiet"]
@@ -60,7 +63,15 @@ def test_sigkill_then_resume_matches_uninterrupted(reference, tmp_path):
     for k in ("days_run", "ifs_initial", "ifs_final", "day_ifs_below_0.01", "bridging_day"):
         assert s[k] == ref[k], k
     days = sorted(int(f.stem[4:]) for f in (out / "fields").glob("day_*.npz"))
-    assert days == list(range(31))
+    o = Config.default().output  # the lean default: day 0, map days, every 5th day, the last
+    assert days == sorted({0, 30} | {d for d in o.map_days if d <= 30}
+                          | set(range(0, 31, o.fields_every)))
+    for d in days:  # the lean float32 fields of the resumed run are those of the uninterrupted one
+        name = f"day_{d:04d}.npz"
+        with np.load(out / "fields" / name) as za, np.load(reference / "fields" / name) as zb:
+            assert sorted(za.files) == sorted(zb.files)
+            for k in za.files:
+                np.testing.assert_array_equal(za[k], zb[k], err_msg=f"{name}:{k}")
 
 
 def test_resume_with_changed_config_is_refused(reference, tmp_path):
