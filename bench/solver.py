@@ -12,24 +12,34 @@ and reused for the 10 steps: the honest baseline of a direct solve.
 
 Solvers (``--solvers``): ``direct`` (the default: multifrontal signed
 Cholesky on the grid's nested-dissection tree, :mod:`tcallus.poro.multifrontal`,
-subtrees on the runtime's threads), ``direct-superlu`` (SuperLU in the same
+subtrees on worker processes), ``direct-superlu`` (SuperLU in the same
 order, unpivoted), ``mg-gmres`` (GMRES + geometric multigrid, Taichi
-kernels), ``auto``, ``pypardiso`` (MKL PARDISO, the strongest direct peer on
-PyPI; "not installed" unless ``pip install pypardiso``), ``taichi-ldlt``,
-``jacobi-cg`` (the plain Jacobi-PCG the design names; skipped where it
-would exceed ``--max-seconds``). A second scipy variant, ``splu`` in symmetric mode (minimum degree on
+kernels), ``auto``, ``taichi-ldlt``, ``jacobi-cg`` (the plain Jacobi-PCG the
+design names; skipped where it would exceed ``--max-seconds``), and the
+optional peers, each a ``not installed`` row when its library does not
+import: ``pypardiso`` (MKL PARDISO, ``pip install pypardiso``), ``mumps``
+(MUMPS through python-mumps or pymumps; both build from source against a
+system libdmumps) and ``pyamg-gmres`` (scipy GMRES with mg-gmres's
+block-triangular preconditioner, the two blocks by pyamg smoothed
+aggregation: the library-multigrid peer of ``mg-gmres``, ``pip install
+pyamg``). A second scipy variant, ``splu`` in symmetric mode (minimum degree on
 A + A^T, no pivoting, which suits the quasi-definite step matrix), is listed
 too. The reference of the ``err ref`` column is the scipy state improved by
 iterative refinement with the same factor (untimed).
 
+``--warm-start`` adds the study of mg-gmres's initial guesses (zero, the
+previous state, the extrapolated state, the extrapolation projected on the
+day's earlier solutions) on the same matrices.
+
 ``OPENBLAS_NUM_THREADS=1`` is set at the top of this file (multi-threaded
-OpenBLAS made scipy slower on this machine; see
-shared/notes/taichi-performance.md). It asserts nothing.
+OpenBLAS made scipy slower on the project's 2-vCPU machine). It asserts
+nothing.
 
 Usage::
 
     python bench/solver.py --levels 0 1 2 3 --max-seconds 600 --json out/bench_solver.json
     python bench/solver.py --levels 2 --solvers direct mg-gmres --threads 1
+    python bench/solver.py --levels 0 1 2 --solvers mg-gmres pyamg-gmres --warm-start
 """
 import os
 
@@ -55,8 +65,15 @@ import scipy  # noqa: E402
 
 from bench.memory import PeakMemory, peak_rss_of, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff, splu_day  # noqa: E402,F401
+from tcallus.poro.solvers import SolverError, StepSolver  # noqa: E402
 
-DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pypardiso", "taichi-ldlt", "jacobi-cg")
+DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pyamg-gmres", "pypardiso", "mumps",
+                   "taichi-ldlt", "jacobi-cg")
+#: optional peers: solver name -> what installs its library
+PEERS = {"pypardiso": "pip install pypardiso", "pyamg-gmres": "pip install pyamg",
+         "mumps": "pip install python-mumps (or pymumps), which builds against a system "
+                  "libdmumps (e.g. apt-get install libmumps-seq-dev)"}
+WARM = ("zero", "previous", "extrapolated", "projected")
 #: assumed growth of a case's time per refinement level (4x unknowns) when
 #: fewer than two earlier levels were measured
 DEFAULT_GROWTH = 8.0
@@ -68,7 +85,7 @@ class BudgetExceeded(RuntimeError):
 
 
 # -------------------------------------------------------------------- solvers
-class PardisoPeer:
+class PardisoPeer(StepSolver):
     """Intel MKL PARDISO through pypardiso (``pip install pypardiso``), the
     strongest direct solver on PyPI, as a step solver: real symmetric
     indefinite (mtype -2, upper triangle), factorised once per day; solves call
@@ -77,39 +94,143 @@ class PardisoPeer:
 
     name = "pypardiso"
 
-    def __new__(cls):
+    def __init__(self):
         import pypardiso  # noqa: F401  (ImportError -> "not installed")
 
-        from tcallus.poro.solvers import StepSolver
+        super().__init__()
 
-        class _Pardiso(StepSolver):
-            name = "pypardiso"
+    def _setup(self, system, dt):
+        import scipy.sparse as sp
+        from pypardiso import PyPardisoSolver
 
-            def _setup(self, system, dt):
-                import scipy.sparse as sp
-                from pypardiso import PyPardisoSolver
+        self._Au = sp.triu(system.matrix(dt), format="csr")
+        self._ps = PyPardisoSolver(mtype=-2)
+        self._ps.factorize(self._Au)
 
-                self._A = system.matrix(dt)
-                self._Au = sp.triu(self._A, format="csr")
-                self._ps = PyPardisoSolver(mtype=-2)
-                self._ps.factorize(self._Au)
+    def _solve(self, rhs, x0):
+        self._ps.set_phase(33)
+        return self._ps._call_pardiso(self._Au, np.ascontiguousarray(rhs)), 0
 
-            def _solve(self, rhs, x0):
-                self._ps.set_phase(33)
-                return self._ps._call_pardiso(self._Au, np.ascontiguousarray(rhs)), 0
 
-        return _Pardiso()
+class MumpsPeer(StepSolver):
+    """MUMPS (sequential, symmetric indefinite SYM = 2, AMD ordering: the
+    settings of the issue's measurement) as a step solver, factorised once per
+    day, through python-mumps (``mumps.Context``) or pymumps
+    (``mumps.DMumpsContext``), whichever imports; the lower triangle is passed.
+    Neither binding has a wheel: both build against a system libdmumps."""
+
+    name = "mumps"
+
+    def __init__(self):
+        import mumps  # ImportError -> "not installed"
+
+        super().__init__()
+        self._mumps = mumps
+        self._ctx = None
+
+    def _setup(self, system, dt):
+        import scipy.sparse as sp
+
+        L = sp.tril(system.matrix(dt), format="coo")
+        m = self._mumps
+        if hasattr(m, "Context"):  # python-mumps
+            self._ctx = m.Context()
+            self._ctx.set_matrix(L.tocsr(), symmetric=True)
+            self._ctx.analyze(ordering="amd")
+            self._ctx.factor()
+        else:  # pymumps
+            self._ctx = m.DMumpsContext(sym=2, par=1)
+            self._ctx.set_silent()
+            self._ctx.set_icntl(7, 0)  # AMD
+            self._ctx.set_centralized_sparse(L)
+            self._ctx.run(job=4)  # analysis + factorisation
+
+    def _solve(self, rhs, x0):
+        if hasattr(self._mumps, "Context"):
+            return np.asarray(self._ctx.solve(np.ascontiguousarray(rhs))), 0
+        x = np.array(rhs, dtype=np.float64)
+        self._ctx.set_rhs(x)  # solved in place
+        self._ctx.run(job=3)
+        return x, 0
+
+
+class PyamgGMRES(StepSolver):
+    """The library-multigrid peer of ``mg-gmres``: scipy's restarted GMRES
+    (restart 50), preconditioned by the same block upper triangular ``P``
+    (tcallus.poro.multigrid's docstring: y_p = -S^-1 r_p, y_u = K^-1 (r_u + Q
+    y_p), S^ = C + M_p / K_dr from ``schur_approximation``), K^-1 and S^-1 each
+    one V-cycle of pyamg smoothed aggregation (set up once per day). Near
+    nullspace of K: the axisymmetric displacement block's rigid-body mode
+    (axial translation, u_z = 1, the tied platen unknown included) and the
+    constant u_r (SA's per-component default, so the u_r unknowns get a
+    coarse space too); S^: the constants. ``rtol``: scipy's |b - A x| / |b|;
+    1e-8 gave err ref 1e-8 at L0 and 4e-9 at L1 (mg-gmres's default: 1e-7)."""
+
+    name = "pyamg-gmres"
+
+    def __init__(self, rtol: float = 1e-8, restart: int = 50, maxiter: int = 20):
+        import pyamg  # noqa: F401  (ImportError -> "not installed")
+
+        super().__init__()
+        self.rtol, self.restart, self.maxiter = rtol, restart, maxiter
+
+    def _setup(self, system, dt):
+        import pyamg
+        import scipy.sparse.linalg as spla
+
+        from tcallus.poro.multigrid import schur_approximation
+
+        dofs = system.dofs
+        nu_ = dofs.n_u
+        B = np.zeros((nu_, 2))
+        B[dofs.ur[dofs.ur >= 0], 0] = 1.0
+        B[dofs.uz[dofs.uz >= 0], 1] = 1.0
+        K = system.K.tocsr()
+        S = schur_approximation(system, dt)
+        self._mu = pyamg.smoothed_aggregation_solver(K, B=B, symmetry="symmetric",
+                                                     max_coarse=400)
+        self._mp = pyamg.smoothed_aggregation_solver(S, symmetry="symmetric", max_coarse=400)
+        self._Q = system.Q.tocsr()
+        self._A = system.matrix(dt).tocsr()
+        ku, kp = self._mu.aspreconditioner(cycle="V"), self._mp.aspreconditioner(cycle="V")
+        Q = self._Q
+
+        def prec(r):
+            yp = -kp.matvec(r[nu_:])
+            return np.concatenate([ku.matvec(r[:nu_] + Q @ yp), yp])
+
+        self._M = spla.LinearOperator(self._A.shape, matvec=prec, dtype=np.float64)
+
+    def _solve(self, rhs, x0):
+        import scipy.sparse.linalg as spla
+
+        its = [0]
+
+        def count(_):
+            its[0] += 1
+
+        x, info = spla.gmres(self._A, rhs, x0=x0, rtol=self.rtol, restart=self.restart,
+                             maxiter=self.maxiter, M=self._M, callback=count,
+                             callback_type="pr_norm")
+        if info != 0:
+            raise SolverError(f"pyamg-gmres: no convergence to rtol {self.rtol:g} in "
+                              f"{its[0]} iterations (info {info})")
+        return x, its[0]
+
+
+PEER_CLASSES = {"pypardiso": PardisoPeer, "mumps": MumpsPeer, "pyamg-gmres": PyamgGMRES}
 
 
 def make(name: str):
     """A fresh solver by name: tcallus's (make_solver), ``direct-superlu`` (the
-    direct solver's SuperLU method), ``pypardiso`` (peer), ``taichi-ldlt``."""
+    direct solver's SuperLU method), a peer of :data:`PEER_CLASSES` (ImportError
+    when its library is missing), ``taichi-ldlt``."""
     from tcallus.poro.solvers import DirectSolver, make_solver
 
     if name == "direct-superlu":
         return DirectSolver(method="superlu")
-    if name == "pypardiso":
-        return PardisoPeer()
+    if name in PEER_CLASSES:
+        return PEER_CLASSES[name]()
     try:
         return make_solver(name)
     except ValueError:
@@ -197,12 +318,22 @@ def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4, repeat: int =
     return out
 
 
-def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
-    """One day with tcallus's PoroelasticModel and solver ``name``."""
+def not_installed_row(name: str, exc: ImportError) -> dict:
+    """The row of an optional peer whose library does not import."""
+    return {"status": "not installed",
+            "note": f"{exc} ({PEERS.get(name, 'an optional library')} to include this peer)"}
+
+
+def run_solver(case: Case, name: str, budget: float, trace: bool) -> tuple[dict, list]:
+    """One day with tcallus's PoroelasticModel and solver ``name``; an optional
+    peer whose library is missing gives a ``not installed`` row."""
     from tcallus.poro.ramp import PoroelasticModel, ramp_history
-    from tcallus.poro.solvers import SolverError
 
     times, forces = ramp_history(PEAK_FORCE_N, RAMP_TIME_S, RAMP_STEPS)
+    try:
+        solver = make(name)
+    except ImportError as exc:
+        return not_installed_row(name, exc), []
     row = {"status": "ok"}
     states = []
     gc.collect()
@@ -210,7 +341,7 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
     t0 = time.perf_counter()
     r0 = _rss_mb()
     try:
-        solver = with_deadline(make(name), t0 + budget)
+        solver = with_deadline(solver, t0 + budget)
         model = PoroelasticModel(case.grid, case.bc, case.materials, solver=solver)
         t1 = time.perf_counter()
         row["assembly_mb"] = _rss_mb() - r0
@@ -227,16 +358,12 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
         row["status"] = "skipped (budget)"
         row["note"] = (f"aborted after {time.perf_counter() - t0:.0f} s > --max-seconds "
                        f"{budget:g}, {solver.stats['solves']}/{RAMP_STEPS} steps done")
-    except ImportError as exc:
-        t1 = locals().get("t1", time.perf_counter())
-        row["status"] = "not installed"
-        row["note"] = f"{exc} (pip install pypardiso to include this peer)"
     except (SolverError, MemoryError, RuntimeError) as exc:
         t1 = locals().get("t1", time.perf_counter())
         row["status"] = "failed"
         row["note"] = f"{type(exc).__name__}: {exc}"
     t2 = time.perf_counter()
-    st = solver.stats if "solver" in locals() else {"setup_s": 0.0, "solve_s": 0.0}
+    st = solver.stats
     assembly = t1 - t0
     row.update(assembly_s=assembly, solver_setup_s=st["setup_s"],
                setup_s=assembly + st["setup_s"], solve_s=(t2 - t1) - st["setup_s"],
@@ -259,6 +386,65 @@ def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
     if hasattr(solver, "last_outer"):
         row["outer_last_step"] = int(solver.last_outer)
     return row, states
+
+
+def warm_start_study(case: Case, ref) -> dict:
+    """mg-gmres's iterations per step for the initial guesses of :data:`WARM` on
+    the same matrices: ``zero``, ``previous`` (x_n), ``extrapolated`` (x_n +
+    (x_n - x_{n-1}) dt_n / dt_{n-1}, what PoroelasticModel.run passes) and
+    ``projected`` (the extrapolation corrected by the minimal-residual
+    combination of the day's earlier solutions: mg-gmres's default).
+    ``ref``: reference states for the ``diff`` (None: not computed)."""
+    from tcallus.poro.assembly import PoroSystem
+    from tcallus.poro.dofs import traction_load_vector
+    from tcallus.poro.multigrid import MultigridGMRES
+    from tcallus.poro.ramp import ramp_history
+
+    system = PoroSystem(case.grid, case.bc)
+    system.set_materials(case.materials)
+    unit = traction_load_vector(case.grid, case.bc, system.dofs, 1.0)
+    times, forces = ramp_history(PEAK_FORCE_N, RAMP_TIME_S, RAMP_STEPS)
+    out = {}
+    for mode in WARM:
+        solver = MultigridGMRES(warm_start="project" if mode == "projected" else "given")
+        x, x_prev, t_old, dt_prev = np.zeros(system.n), None, 0.0, None
+        its, r0, states = [], [], []
+        t0 = time.perf_counter()
+        for t, F in zip(times, forces):
+            dt = t - t_old
+            solver.prepare(system, dt)
+            rhs = system.rhs(F * unit, x)
+            if mode == "zero":
+                guess = np.zeros(system.n)
+            elif mode == "previous" or x_prev is None:
+                guess = x
+            else:
+                guess = x + (x - x_prev) * (dt / dt_prev)
+            x_new = solver.solve(rhs, guess)
+            its.append(int(solver.last_iterations))
+            r0.append(float(solver.last_initial_residual))
+            states.append(x_new)
+            x_prev, x, dt_prev, t_old = x, x_new, dt, t
+        out[mode] = dict(its=its, total=int(sum(its)), initial_residual=r0,
+                         solve_s=solver.stats["solve_s"], setup_s=solver.stats["setup_s"],
+                         seconds=time.perf_counter() - t0,
+                         diff=rel_diff(states, ref, system.dofs.n_u) if ref else None)
+    return out
+
+
+#: solvers whose Taichi kernels compile (or load from the offline cache) on their first day
+TAICHI_SOLVERS = ("direct", "mg-gmres", "auto", "taichi-ldlt")
+
+
+def warmup(solvers) -> float:
+    """One day of each Taichi solver in ``solvers`` on a coarse model, so that
+    kernel compilation or cache loading stays out of the timed cases."""
+    t0 = time.perf_counter()
+    coarse = setup(0, h=2.0)
+    for name in solvers:
+        if name in TAICHI_SOLVERS:
+            run_solver(coarse, name, float("inf"), False)
+    return time.perf_counter() - t0
 
 
 # ------------------------------------------------------------- compile times
@@ -377,6 +563,9 @@ def main(argv=None):
     ap.add_argument("--cold-cache", action="store_true",
                     help="use an empty Taichi offline cache, so first calls compile")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
+    ap.add_argument("--warm-start", action="store_true",
+                    help="also the study of mg-gmres's initial guesses (zero, previous, "
+                         "extrapolated, projected) per level")
     args = ap.parse_args(argv)
 
     if args.cold_cache:
@@ -412,7 +601,11 @@ def main(argv=None):
         print(f"  {k:45s} first {v['first_s']:.3f}  second {v['second_s']:.4f}  "
               f"compile/load {v['compile_s']:.3f}")
 
+    t_warm = warmup(args.solvers)
+    print(f"\n# solver kernels warmed up (compile or offline-cache load, coarse model) in "
+          f"{t_warm:.1f} s", flush=True)
     rows = []
+    warm: dict[int, dict] = {}  # level -> the warm-start study
     history: dict[str, list] = {}  # solver -> [(level, total_s, rss_mb)]
     for level in args.levels:
         case = setup(level)
@@ -475,7 +668,7 @@ def main(argv=None):
                         if base["scipy-splu"]["rss_mb"] > 0:
                             row["mem_ratio"] = r["rss_mb"] / base["scipy-splu"]["rss_mb"]
                         row["err_ref"] = rel_diff(states, base["ref"], base["n_u"])
-                hist.append((level, r["total_s"], r["rss_mb"] or 0.0, r["status"]))
+                hist.append((level, r.get("total_s", 0.0), r.get("rss_mb") or 0.0, r["status"]))
                 del states
             if "total_s" not in row and row["status"].startswith("skipped"):
                 hist.append((level, pred or 0.0, 0.0, row["status"]))
@@ -483,6 +676,11 @@ def main(argv=None):
             print(f"  {name}: {row['status']}"
                   + (f", total {row['total_s']:.2f} s" if "total_s" in row else "")
                   + (f" ({row['note']})" if row.get("note") else ""), flush=True)
+        if args.warm_start:
+            warm[level] = warm_start_study(case, base["ref"] if base else None)
+            for mode, w in warm[level].items():
+                print(f"  warm start {mode:12s} its {w['its']} total {w['total']}  "
+                      f"solve {w['solve_s']:.2f} s", flush=True)
         del base, case
         gc.collect()
 
@@ -526,13 +724,23 @@ def main(argv=None):
         print("\n## Notes")
         for r in notes:
             print(f"  L{r['level']} {r['solver']}: {r['note']}")
+    if warm:
+        print("\n## Warm start: mg-gmres iterations per day by initial guess (saving vs zero; "
+              "diff = max |x - x_ref|_inf / |x_ref|_inf against the refined scipy reference)")
+        for lev, ws in warm.items():
+            z = ws["zero"]["total"]
+            print(f"  L{lev}: " + ", ".join(
+                f"{m} {w['total']} ({100 * (1 - w['total'] / z):.0f} %"
+                + (f", diff {w['diff']:.1e})" if w["diff"] is not None else ")")
+                for m, w in ws.items()))
     meta["loadavg_end"] = os.getloadavg()
     print(f"\nload average (1, 5, 15 min) at start {meta['loadavg_start']}, at end "
           f"{meta['loadavg_end']} (2 vCPUs: above ~1 other processes were competing)")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w") as f:
-            json.dump({"meta": meta, "compile": comp, "rows": rows}, f, indent=1, default=float)
+            json.dump({"meta": meta, "compile": comp, "rows": rows, "warm_start": warm}, f,
+                      indent=1, default=float)
         print(f"\nwrote {args.json}")
     return rows
 

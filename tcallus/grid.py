@@ -160,15 +160,3 @@ class AxisymGrid:
             "z-": a & ~pad[1:-1, :-2],
             "z+": a & ~pad[1:-1, 2:],
         }
-
-    def uniform_refine(self, factor: int) -> "AxisymGrid":
-        """Split every element into factor x factor (mask inherited)."""
-        if factor < 1:
-            raise ValueError("refine factor must be >= 1")
-
-        def sub(x):
-            t = np.linspace(0.0, 1.0, factor + 1)[:-1]
-            return np.concatenate([a + t * (b - a) for a, b in zip(x[:-1], x[1:])] + [x[-1:]])
-
-        act = np.repeat(np.repeat(self.active, factor, axis=0), factor, axis=1)
-        return AxisymGrid(sub(self.r_nodes), sub(self.z_nodes), act)

@@ -53,7 +53,7 @@ initial guess (the extrapolation from the previous ramp steps that
 :meth:`PoroelasticModel.run` passes) by the minimal-residual combination of
 the solutions of the earlier steps of the day (Fischer 1998: the matrix is
 fixed over the day, so A x_i is known exactly); ``"given"`` uses the given
-guess as is; ``"zero"`` ignores it. Measured (bench/mg_study.py, L0-L2):
+guess as is; ``"zero"`` ignores it. Measured (bench/solver.py --warm-start, L0-L2):
 zero 370, extrapolated ~260 (-30 %), projected ~185 (-50 %) iterations per
 day.
 

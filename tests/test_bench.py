@@ -1,0 +1,30 @@
+"""bench/solver.py on a fresh install: a missing optional peer is a
+"not installed" row (it crashed with UnboundLocalError before)."""
+import sys
+
+import pytest
+
+solver_bench = pytest.importorskip("bench.solver")
+
+
+@pytest.mark.parametrize("name,module", [("pypardiso", "pypardiso"), ("mumps", "mumps"),
+                                         ("pyamg-gmres", "pyamg")])
+def test_missing_peer_gives_a_not_installed_row(monkeypatch, name, module):
+    from bench.common import setup
+
+    monkeypatch.setitem(sys.modules, module, None)  # import -> ImportError
+    row, states = solver_bench.run_solver(setup(0, h=2.0), name, 10.0, False)
+    assert row["status"] == "not installed" and states == []
+    assert solver_bench.PEERS[name].split()[0] in row["note"]
+
+
+def test_default_solver_list_includes_the_peers():
+    assert {"pypardiso", "mumps", "pyamg-gmres"} <= set(solver_bench.DEFAULT_SOLVERS)
+
+
+def test_main_with_missing_peers_prints_their_rows(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "pypardiso", None)
+    monkeypatch.setitem(sys.modules, "mumps", None)
+    rows = solver_bench.main(["--levels", "0", "--solvers", "pypardiso", "mumps", "--no-scipy"])
+    assert [r["status"] for r in rows] == ["not installed", "not installed"]
+    assert "not installed" in capsys.readouterr().out
