@@ -261,8 +261,7 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
     write_summary(out, {"status": "running", "origin": config.model.origin,
                         "last_finished_day": None if state is None else state.day})
     hist = HistoryWriter(out / "history.csv")
-    fw = FieldWriter(out, every=config.output.fields_every, vtk=config.output.vtk,
-                     always_days=config.output.map_days)
+    fw = FieldWriter.from_config(out, config.output)
 
     # on a worker thread unless the run was given one thread (--threads 1)
     writer = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
