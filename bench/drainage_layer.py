@@ -99,7 +99,7 @@ def run_level(level: int, origin: str, days: list[int], solver: str) -> dict:
     return {"level": level, "elements": int(grid.n_active), "h_mm": float(gm.h),
             "seconds": time.perf_counter() - t0, "grid": grid, "region_mask": sim.regulated,
             "volumes": sim.volumes, "distance": dist, "snaps": snaps,
-            "params": sim.reg_params,
+            "params": sim.rule.params,
             "delta_mm": boundary_layer_mm(float(E[g]), float(nu[g]), float(k[g]),
                                           float(cfg.loading.ramp_time)),
             "centres": (rc, zc), "element_index": gm.element_index}

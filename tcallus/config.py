@@ -17,9 +17,13 @@ construction, so an invalid :class:`Config` cannot exist. Errors are
 :class:`ConfigError` (a ``ValueError``) naming the key, the given value, the
 allowed range or values and the unit, e.g.::
 
-    regulation.a = -1: must be > 0 (octahedral shear strain, dimensionless)
+    regulation.prendergast.a = -1: must be > 0 (octahedral shear strain, dimensionless)
 
-Cross-field checks run in each section's ``__post_init__``: the regulation
+Keys that moved are errors that name the new key (:data:`MOVED_KEYS`), e.g.
+``regulation.a`` (before the regulation-rule sections) is now
+``regulation.prendergast.a``.
+
+Cross-field checks run in each section's ``__post_init__``: the Prendergast
 thresholds must decrease, the geometry must build a
 :class:`~tcallus.healing.geometry.CallusDimensions`.
 
@@ -54,16 +58,18 @@ except ModuleNotFoundError:  # pragma: no cover - Python < 3.11
 
 import tomli_w
 
+from tcallus.healing import cells as _cells
 from tcallus.healing import geometry as _geometry
 from tcallus.healing import regulation as _regulation
 from tcallus.healing import tissues as _tissues
+from tcallus.healing.cells import ORIGINS, PAPER_DIFFUSION_ALL, PAPER_DIFFUSION_SINGLE
 
 __all__ = [
     "ConfigError", "param", "Config", "ModelConfig", "GeometryConfig", "LoadingConfig",
-    "CellsConfig", "RegulationConfig", "TissueParams", "TissuesConfig", "SolverConfig",
+    "CellsConfig", "RegulationConfig", "PrendergastConfig", "TissueParams", "TissuesConfig", "SolverConfig",
     "EquilibriumConfig", "OutputConfig", "RuntimeConfig", "ParamInfo", "ORIGINS",
     "PAPER_DIFFUSION_SINGLE", "PAPER_DIFFUSION_ALL", "PRESETS", "PRESET_HELP",
-    "load_config", "parse_override", "parse_overrides", "apply_preset",
+    "MOVED_KEYS", "load_config", "parse_override", "parse_overrides", "apply_preset",
     "config_to_commented_toml", "iter_params",
 ]
 
@@ -307,13 +313,6 @@ def _section_doc(cls: type) -> str:
 # ---------------------------------------------------------------------------
 # sections
 # ---------------------------------------------------------------------------
-#: progenitor-cell origins: the three sources of Fig. 5, all three, or cells
-#: present everywhere at day 0 ("instant", n = n_max; the paper's comparison case)
-ORIGINS = tuple(_geometry.ORIGINS) + ("instant",)
-#: paper's diffusion coefficients (mm^2/day), section 2.4
-PAPER_DIFFUSION_SINGLE = 2.37
-PAPER_DIFFUSION_ALL = 0.34
-
 _DIMS = _geometry.CallusDimensions()
 _REG = _regulation.DEFAULT_PARAMS
 
@@ -414,27 +413,31 @@ class LoadingConfig(_Section):
 
 @dataclass(frozen=True)
 class CellsConfig(_Section):
-    """Progenitor-cell spreading by diffusion (paper eq. 3)."""
+    """Progenitor cells: the cell model and its parameters (paper eq. 3)."""
 
     _prefix = "cells"
 
+    model: str = param("diffusion", "Cell model (tcallus.healing.cells): diffusion = the paper's "
+                       "spreading by diffusion from the origin (eq. 3).",
+                       choices=tuple(_cells.CELL_MODELS))
     diffusion: float = param(0.0, "Cell diffusion coefficient D; 0 selects the paper's value "
                              f"for the origin ({PAPER_DIFFUSION_SINGLE} for a single origin, "
-                             f"{PAPER_DIFFUSION_ALL} for 'all').", "mm^2/day", min=0.0)
+                             f"{PAPER_DIFFUSION_ALL} for 'all'); unused for 'instant'.",
+                             "mm^2/day", min=0.0)
     n_max: float = param(1.0, "Maximum cell density (the source value); densities are "
                          "normalised by it.", "cells, normalised", min=0.0, min_exclusive=True)
 
 
 @dataclass(frozen=True)
-class RegulationConfig(_Section):
-    """Mechano-regulation rule S = gamma/a + v/b (Prendergast et al. 1997; Huiskes et al. 1997).
+class PrendergastConfig(_Section):
+    """Prendergast et al. (1997) rule S = gamma/a + v/b, limits of Huiskes et al. (1997).
 
     Bands: S > fibrous_above fibrous tissue, > cartilage_above cartilage,
     > immature_bone_above immature bone, > mature_bone_above mature bone,
     otherwise resorption.
     """
 
-    _prefix = "regulation"
+    _prefix = "regulation.prendergast"
 
     a: float = param(_REG.a, "Normaliser of the maximum octahedral shear strain gamma.",
                      "octahedral shear strain, dimensionless", min=0.0, min_exclusive=True)
@@ -452,17 +455,6 @@ class RegulationConfig(_Section):
                                      "S above this (up to immature_bone_above): mature bone; "
                                      "at or below: resorption.",
                                      "stimulus S, dimensionless", min=0.0, min_exclusive=True)
-    smoothing_days: int = param(10, "Temporal smoothing window: the differentiated-tissue "
-                                "properties are averaged over this many past days.", "days",
-                                min=1)
-    permeability_mixing: str = param("linear", "Rule of mixtures for the permeability between "
-                                     "granulation and differentiated tissue: linear (paper eq. 2)"
-                                     " or log-linear.", choices=_regulation.PERM_MIXING)
-    velocity: str = param("interstitial", "Fluid velocity in the stimulus: interstitial "
-                          "(Darcy flux / porosity) or the Darcy flux itself.",
-                          choices=("interstitial", "darcy"))
-    resorbed_tissue: str = param("granulation", "Tissue whose properties a resorbed element "
-                                 "takes for that day.", choices=("granulation", "marrow"))
 
     _ORDER = ("fibrous_above", "cartilage_above", "immature_bone_above", "mature_bone_above")
 
@@ -472,8 +464,8 @@ class RegulationConfig(_Section):
             hi, lo = getattr(self, hi_name), getattr(self, lo_name)
             if not lo < hi:
                 raise ConfigError(
-                    f"regulation.{lo_name} = {_show(lo)}: must be < regulation.{hi_name} = "
-                    f"{_show(hi)} (thresholds must decrease: {' > '.join(order)}; "
+                    f"{self._prefix}.{lo_name} = {_show(lo)}: must be < {self._prefix}.{hi_name} "
+                    f"= {_show(hi)} (thresholds must decrease: {' > '.join(order)}; "
                     "stimulus S, dimensionless)")
 
     def thresholds(self) -> tuple[float, float, float, float]:
@@ -486,6 +478,41 @@ class RegulationConfig(_Section):
             a=self.a, b_um_per_s=self.b, resorption_max=self.mature_bone_above,
             mature_bone_max=self.immature_bone_above, immature_bone_max=self.cartilage_above,
             cartilage_max=self.fibrous_above)
+
+
+@dataclass(frozen=True)
+class RegulationConfig(_Section):
+    """Mechano-regulation: the rule (theory) and the tissue-property update.
+
+    Each theory's parameters are in its own section [regulation.<theory>].
+    """
+
+    _prefix = "regulation"
+
+    theory: str = param("prendergast", "Mechano-regulation rule (tcallus.healing.regulation): "
+                        "prendergast = S = gamma/a + v/b of Prendergast et al. 1997, as in the "
+                        "paper; its parameters are in [regulation.prendergast].",
+                        choices=tuple(_regulation.THEORIES))
+    smoothing_days: int = param(10, "Temporal smoothing window: the differentiated-tissue "
+                                "properties are averaged over this many past days.", "days",
+                                min=1)
+    permeability_mixing: str = param("linear", "Rule of mixtures for the permeability between "
+                                     "granulation and differentiated tissue: linear (paper eq. 2)"
+                                     " or log-linear.", choices=_regulation.PERM_MIXING)
+    velocity: str = param("interstitial", "Fluid velocity in the stimulus: interstitial "
+                          "(Darcy flux / porosity) or the Darcy flux itself.",
+                          choices=("interstitial", "darcy"))
+    resorbed_tissue: str = param("granulation", "Tissue whose properties a resorbed element "
+                                 "takes for that day.", choices=("granulation", "marrow"))
+    prendergast: PrendergastConfig = _subsection(PrendergastConfig,
+                                                 _section_doc(PrendergastConfig))
+
+
+#: keys that moved -> their new names (an old key is an error naming the new one)
+MOVED_KEYS: dict[str, str] = {
+    f"regulation.{k}": f"regulation.prendergast.{k}"
+    for k in ("a", "b", "fibrous_above", "cartilage_above", "immature_bone_above",
+              "mature_bone_above")}
 
 
 _GR = _tissues.GRANULATION
@@ -770,19 +797,16 @@ class Config(_Section):
     def diffusion_coefficient(self) -> float:
         """Cell diffusion coefficient D (mm^2/day) actually used.
 
-        ``cells.diffusion`` if > 0; otherwise the paper's value for
-        ``model.origin``: 2.37 for a single origin, 0.34 for "all"; 0 for
-        "instant" (cells are everywhere from day 0: nothing diffuses).
+        :func:`tcallus.healing.cells.diffusion_coefficient` of ``model.origin`` and
+        ``cells.diffusion``: the configured value if > 0, else the paper's for the
+        origin (2.37 for a single origin, 0.34 for "all"); 0 for "instant".
         """
-        if self.cells.diffusion > 0:
-            return self.cells.diffusion
-        if self.model.origin == "instant":
-            return 0.0
-        return PAPER_DIFFUSION_ALL if self.model.origin == "all" else PAPER_DIFFUSION_SINGLE
+        return _cells.diffusion_coefficient(self.model.origin, self.cells.diffusion)
 
     def regulation_params(self) -> _regulation.RegulationParams:
-        """The :class:`~tcallus.healing.regulation.RegulationParams` of ``[regulation]``."""
-        return self.regulation.params()
+        """The :class:`~tcallus.healing.regulation.RegulationParams` of
+        ``[regulation.prendergast]``."""
+        return self.regulation.prendergast.params()
 
     def tissue_table(self) -> dict[str, _tissues.Tissue]:
         """``name -> Tissue`` with the ``[tissues.*]`` properties."""
@@ -799,6 +823,10 @@ _SECTION_KEYS: dict[str, Any] = dict(_walk_sections(_DEFAULT))
 def _unknown_key(key: str, *, is_table: bool = False) -> ConfigError:
     """Error for an unknown full key, suggesting the nearest known key or section."""
     head, _, leaf = key.rpartition(".")
+    if key in MOVED_KEYS:
+        new = MOVED_KEYS[key]
+        return ConfigError(f"{key} is now {new} (each regulation theory has its parameters in "
+                           f"its own section, [{new.rpartition('.')[0]}])")
     if is_table:
         return ConfigError(f"unknown section [{key}]{_suggest(key, _SECTION_KEYS)}; "
                            f"sections: {_top_sections()}")

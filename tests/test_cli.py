@@ -42,7 +42,7 @@ def test_config_show_parses_back():
     (["run", "--set", "model.origrin=all"], ["model.origrin", "did you mean"]),
     (["run", "--origin", "marow"], ["model.origin", "marrow"]),
     (["run", "--set", "geometry.gap=100"], ["geometry.gap"]),
-    (["run", "--set", "regulation.a=-1"], ["regulation.a", "> 0"]),
+    (["run", "--set", "regulation.prendergast.a=-1"], ["regulation.prendergast.a", "> 0"]),
     (["run", "--config", "/nonexistent/x.toml"], ["x.toml"]),
     (["verify", "--set", "nosuch=1"], ["nosuch"]),
     (["plot", "/nonexistent/run"], ["history.csv"]),

@@ -30,7 +30,7 @@ def test_defaults_valid_and_as_specified():
     assert c.validate() is c
     assert c.model.origin == "all" and c.model.max_days == 120 and c.model.level == 0
     assert c.loading.peak_force == 500.0 and c.loading.ramp_time == 0.5
-    assert c.regulation.thresholds() == (3.0, 1.0, 0.267, 0.01)
+    assert c.regulation.prendergast.thresholds() == (3.0, 1.0, 0.267, 0.01)
     assert c.tissues.cortical_bone == C.TissueParams(20000.0, 0.30, 1e-17, 0.04)
     assert c.output.map_days == (1, 2, 5, 11, 15, 20, 30, 60)
     assert c.geometry.drained_faces == ("marrow_end", "periosteal_surface")
@@ -157,8 +157,9 @@ def test_misspelt_origin_suggests_marrow():
 
 def test_range_message_names_key_value_range_unit():
     with pytest.raises(ConfigError) as e:
-        _set("regulation.a=-1")
-    assert str(e.value) == "regulation.a = -1: must be > 0 (octahedral shear strain, dimensionless)"
+        _set("regulation.prendergast.a=-1")
+    assert str(e.value) == ("regulation.prendergast.a = -1: must be > 0 (octahedral shear strain, "
+                            "dimensionless)")
 
 
 @pytest.mark.parametrize("key, value, msg", [
@@ -171,7 +172,7 @@ def test_range_message_names_key_value_range_unit():
     ("loading.peak_force", 0.0, r"must be > 0 \(N\)"),
     ("loading.ramp_steps", 1001, r"must be in \[1, 1000\]"),
     ("cells.diffusion", -0.1, r"must be >= 0 \(mm\^2/day\)"),
-    ("regulation.b", 0, r"must be > 0 \(um/s\)"),
+    ("regulation.prendergast.b", 0, r"must be > 0 \(um/s\)"),
     ("regulation.smoothing_days", 0, r"must be >= 1 \(days\)"),
     ("tissues.cartilage.nu", 0.5, r"must be in \(-1, 0\.5\)"),
     ("tissues.cartilage.nu", -1, r"must be in \(-1, 0\.5\)"),
@@ -197,7 +198,7 @@ def test_numeric_ranges(key, value, msg):
 
 @pytest.mark.parametrize("key, value, msg", [
     ("loading.peak_force", "500", r"must be a number \(N\)"),
-    ("regulation.a", True, r"must be a number, not a boolean"),
+    ("regulation.prendergast.a", True, r"must be a number, not a boolean"),
     ("model.max_days", True, r"must be an integer, not a boolean"),
     ("model.max_days", 2.5, r"must be an integer \(days\)"),
     ("model.level", 1.0, r"must be an integer"),
@@ -231,16 +232,18 @@ def test_direct_construction_validates():
 
 # cross-field checks ---------------------------------------------------------------
 def test_regulation_thresholds_must_decrease():
-    with pytest.raises(ConfigError, match=r"regulation\.cartilage_above = 5\.0: must be < "
-                                          r"regulation\.fibrous_above = 3\.0"):
-        _set("regulation.cartilage_above=5")
-    with pytest.raises(ConfigError, match=r"regulation\.mature_bone_above = 0\.267: must be < "
-                                          r"regulation\.immature_bone_above"):
-        _set("regulation.mature_bone_above=0.267")
+    P = r"regulation\.prendergast\."
+    with pytest.raises(ConfigError, match=P + r"cartilage_above = 5\.0: must be < "
+                                          + P + r"fibrous_above = 3\.0"):
+        _set("regulation.prendergast.cartilage_above=5")
+    with pytest.raises(ConfigError, match=P + r"mature_bone_above = 0\.267: must be < "
+                                          + P + r"immature_bone_above"):
+        _set("regulation.prendergast.mature_bone_above=0.267")
     # shifting all bands together is fine, whatever the order of the overrides
-    c = _set("regulation.mature_bone_above=0.5", "regulation.immature_bone_above=0.6",
-             "regulation.cartilage_above=2", "regulation.fibrous_above=4")
-    assert c.regulation.thresholds() == (4.0, 2.0, 0.6, 0.5)
+    c = _set("regulation.prendergast.mature_bone_above=0.5",
+             "regulation.prendergast.immature_bone_above=0.6",
+             "regulation.prendergast.cartilage_above=2", "regulation.prendergast.fibrous_above=4")
+    assert c.regulation.prendergast.thresholds() == (4.0, 2.0, 0.6, 0.5)
 
 
 def test_geometry_cross_checks():
@@ -344,6 +347,6 @@ def test_load_partial_file(tmp_path):
 
 def test_load_file_value_error_names_file(tmp_path):
     p = tmp_path / "bad.toml"
-    p.write_text("[regulation]\na = -1\n")
-    with pytest.raises(ConfigError, match=r"bad\.toml: regulation\.a = -1: must be > 0"):
+    p.write_text("[regulation.prendergast]\na = -1\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: regulation\.prendergast\.a = -1: must be > 0"):
         load_config(p)

@@ -9,7 +9,8 @@ from tcallus.config import Config
 from tcallus.healing import geometry as geo
 from tcallus.healing.output import read_history, read_pvd
 from tcallus.healing.runner import run_to_folder
-from tcallus.healing.simulation import HealingSimulation, diffusion_coefficient
+from tcallus.healing.cells import diffusion_coefficient
+from tcallus.healing.simulation import HealingSimulation
 from tcallus.poro.assembly import ElementMaterials
 from tcallus.poro.dofs import BoundaryConditions
 from tcallus.poro.ramp import PoroelasticModel, ramp_history
@@ -66,9 +67,9 @@ def test_instant_origin_heals_fastest():
 
 
 def test_paper_diffusion_coefficients():
-    assert diffusion_coefficient(coarse(**{"model.origin": "all"})) == 0.34
-    assert diffusion_coefficient(coarse(**{"model.origin": "marrow"})) == 2.37
-    assert diffusion_coefficient(coarse(**{"model.origin": "marrow", "cells.diffusion": 1.0})) == 1.0
+    assert diffusion_coefficient("all") == 0.34
+    assert diffusion_coefficient("marrow") == 2.37
+    assert diffusion_coefficient("marrow", 1.0) == 1.0
 
 
 def _uniform_config(E, k, force=500.0):

@@ -64,10 +64,11 @@ def test_sigkill_then_resume_matches_uninterrupted(reference, tmp_path):
 
 
 def test_resume_with_changed_config_is_refused(reference, tmp_path):
-    r = subprocess.run(cli("run", "--resume", str(reference), "--set", "regulation.a=0.05"),
+    r = subprocess.run(cli("run", "--resume", str(reference), "--set",
+                           "regulation.prendergast.a=0.05"),
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 2
-    assert "regulation.a" in r.stderr and "--allow-config-change" in r.stderr
+    assert "regulation.prendergast.a" in r.stderr and "--allow-config-change" in r.stderr
     assert "Traceback" not in r.stderr
 
 

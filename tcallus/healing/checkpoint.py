@@ -1,11 +1,19 @@
 """Checkpoints of the daily loop: the state after each finished day.
 
-``state/checkpoint.npz`` holds the day, the cell density, the tissue-history
-ring buffer, the IFS and fraction logs and the bridging day, plus the hash of
-the resolved config. It is written atomically (temporary file + rename) after
-the day's history row and fields, so after a crash at any moment the folder
-holds a consistent last finished day; rows or fields of a later, unfinished
-day are dropped on resume.
+``state/checkpoint.npz`` holds every named array of the
+:class:`~tcallus.healing.simulation.HealingState` under its own name (the cell
+model's, e.g. ``cells``, and the tissue history's, ``history.*``), the scalar
+bookkeeping (day, IFS and fraction logs, bridging day) and the hash of the
+resolved config. Arrays are saved and restored by name, without per-field
+code; a checkpoint whose arrays do not match the model (another cell model,
+grid or smoothing window) is refused with a message naming them.
+
+It is written atomically (temporary file + rename) after the day's history row
+and fields, so after a crash at any moment the folder holds a consistent last
+finished day; rows or fields of a later, unfinished day are dropped on resume.
+
+Format 2 (named state arrays); checkpoints of format 1 (before the cell-model
+seam) are refused: rerun those folders.
 """
 from __future__ import annotations
 
@@ -15,23 +23,22 @@ from pathlib import Path
 import numpy as np
 
 from .output import atomic_write_bytes
-from .simulation import HealingState
+from .simulation import RESERVED_NAMES, HealingState
 
 CHECKPOINT = Path("state") / "checkpoint.npz"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 class CheckpointError(ValueError):
-    """A checkpoint is missing, corrupt or belongs to another configuration."""
+    """A checkpoint is missing, corrupt or belongs to another configuration or model."""
 
 
 def checkpoint_arrays(state: HealingState, config_hash: str) -> dict:
     """The arrays of a checkpoint of ``state``: copies, so that they can be
     written while the next day changes the state."""
-    arrays = {f"history_{k}": v for k, v in state.history.state_dict().items()}
+    arrays = {name: np.array(a, copy=True) for name, a in state.arrays.items()}
     arrays.update(
         format_version=np.array(FORMAT_VERSION), day=np.array(state.day),
-        cells=np.array(state.cells, dtype=float),
         ifs_log=np.asarray(state.ifs_log, dtype=float).copy(),
         fraction_log=np.asarray(state.fraction_log, dtype=float).reshape(len(state.fraction_log), -1).copy(),
         bridged_day=np.array(-1 if state.bridged_day is None else state.bridged_day),
@@ -50,10 +57,6 @@ def write_checkpoint(folder: Path, arrays: dict) -> Path:
     return path
 
 
-def save_checkpoint(folder: Path, state: HealingState, config_hash: str) -> Path:
-    return write_checkpoint(folder, checkpoint_arrays(state, config_hash))
-
-
 def checkpoint_config_hash(folder: Path) -> str:
     path = Path(folder) / CHECKPOINT
     with _open(path) as z:
@@ -70,23 +73,45 @@ def _open(path: Path):
         raise CheckpointError(f"{path}: corrupt checkpoint ({exc})") from None
 
 
+def restore_arrays(state: HealingState, saved, where: str) -> None:
+    """Copy ``saved`` (name -> array, e.g. an open npz) into ``state.arrays`` in place.
+
+    The names, shapes and dtypes must be those of ``state`` (the model's);
+    otherwise :class:`CheckpointError` names what differs.
+    """
+    names = set(saved) - set(RESERVED_NAMES)
+    want = set(state.arrays)
+    if names != want:
+        parts = []
+        if want - names:
+            parts.append(f"lacks {', '.join(sorted(want - names))}")
+        if names - want:
+            parts.append(f"has {', '.join(sorted(names - want))} that this model does not")
+        raise CheckpointError(f"{where}: the checkpoint's state arrays do not match the model "
+                              f"({'; '.join(parts)}): it was written by another cell model or "
+                              "tcallus version")
+    for name, own in state.arrays.items():
+        a = np.asarray(saved[name])
+        if a.shape != own.shape or a.dtype != own.dtype:
+            raise CheckpointError(f"{where}: state array {name!r} is {a.dtype} {a.shape} in the "
+                                  f"checkpoint, {own.dtype} {own.shape} in the model (another grid, "
+                                  "smoothing window or cell model)")
+        own[...] = a
+
+
 def load_checkpoint(folder: Path, sim) -> HealingState:
-    """State of the last finished day, on ``sim``'s grid."""
+    """State of the last finished day, on ``sim``'s grid and model."""
     path = Path(folder) / CHECKPOINT
     with _open(path) as z:
         try:
-            if int(z["format_version"]) != FORMAT_VERSION:
-                raise CheckpointError(f"{path}: checkpoint format {int(z['format_version'])} "
-                                      f"is not supported (expected {FORMAT_VERSION})")
+            version = int(z["format_version"])
+            if version != FORMAT_VERSION:
+                raise CheckpointError(f"{path}: checkpoint format {version} is not supported "
+                                      f"(expected {FORMAT_VERSION}; it was written by an older "
+                                      "tcallus: rerun the case)")
             state = sim.initial_state()
-            cells = np.array(z["cells"])
-            if cells.shape != state.cells.shape:
-                raise CheckpointError(f"{path}: cell field of shape {cells.shape} does not match "
-                                      f"the grid {state.cells.shape}")
-            state.cells = cells
+            restore_arrays(state, {k: z[k] for k in z.files}, str(path))
             state.day = int(z["day"])
-            state.history.load_state_dict({k[len("history_"):]: z[k] for k in z.files
-                                           if k.startswith("history_")})
             state.ifs_log = [float(x) for x in z["ifs_log"]]
             state.fraction_log = [np.array(r) for r in z["fraction_log"]]
             b = int(z["bridged_day"])

@@ -76,7 +76,9 @@ CALLUS_PROFILES = ("ellipse", "linear")
 #: Named boundary faces that may be drained (p = 0).
 DRAINABLE_FACES = ("marrow_end", "periosteal_surface", "callus_surface", "cortex_end")
 DEFAULT_DRAINED = ("marrow_end", "periosteal_surface")
-ORIGINS = ("soft_tissue", "periosteum", "marrow", "all")
+#: Cell-origin boundary layers (paper Fig. 5), the keys of ``CallusModel.origin_masks``;
+#: the origins of a run add "instant" (:data:`tcallus.healing.cells.ORIGINS`).
+ORIGIN_LAYERS = ("soft_tissue", "periosteum", "marrow", "all")
 #: Paper mesh size (Lacroix & Prendergast 2002, section 2.3), for comparison.
 PAPER_ELEMENTS = 2536
 

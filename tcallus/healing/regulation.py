@@ -1,5 +1,26 @@
-r"""Mechano-regulation of tissue differentiation (Prendergast et al. 1997).
+r"""Mechano-regulation of tissue differentiation: the rule seam and the
+Prendergast et al. (1997) rule.
 
+Rules
+-----
+A *regulation rule* maps the day's element stimuli to the tissue each element
+differentiates into. It is any object with (:class:`RegulationRule`)::
+
+    name      str, e.g. "prendergast"
+    stimuli   tuple of the stimulus names it reads (see tcallus.healing.stimuli)
+    regulate(stimuli) -> RuleResult
+    parameters_used() -> dict (recorded in summary.json)
+
+``stimuli`` is a mapping of named per-element numpy arrays (all of one shape,
+whatever the grid's dimension) with units (``stimuli.units[name]``); the rule
+returns per-element tissue codes (:class:`~tcallus.healing.tissues.TissueCode`,
+FIBROUS ... RESORPTION) of the same shape, plus optional diagnostic fields
+written with the day's output. Rules are chosen by name,
+``regulation.theory`` (:data:`THEORIES`), each with its parameters in its own
+config section ``[regulation.<theory>]``; :func:`rule_from_config` builds one.
+
+Prendergast (1997)
+------------------
 Stimulus (limits quantified by Huiskes et al. 1997, as used by Lacroix &
 Prendergast 2002, section 2.1)::
 
@@ -15,7 +36,7 @@ Bands (upper limits inclusive)::
     S <= 0.01        resorption
 
 Material update (paper eq. 2, rule of mixtures), with ``f = n / n_max`` the
-local progenitor-cell fraction from :mod:`tcallus.healing.diffusion`::
+local progenitor-cell fraction of the cell model (:mod:`tcallus.healing.cells`)::
 
     P = (1 - f) P_granulation + f P_tissue
 
@@ -41,7 +62,9 @@ fluid velocity in um/s (multiply mm/s by 1e3).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
@@ -52,6 +75,7 @@ from tcallus.healing.tissues import (
     TISSUES,
     Tissue,
     TissueCode,
+    property_arrays,
 )
 
 #: mm/s -> um/s
@@ -131,6 +155,85 @@ def regulate(gamma, v_um_s, params: RegulationParams = DEFAULT_PARAMS) -> np.nda
 
 
 # --------------------------------------------------------------------------
+# the rule seam: interface, the Prendergast rule, the registry
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RuleResult:
+    """One day's output of a :class:`RegulationRule`."""
+
+    #: per element: the differentiated tissue code (FIBROUS ... RESORPTION), an integer
+    #: array of the stimuli's shape
+    codes: np.ndarray
+    #: per-element diagnostics written with the day's fields (e.g. ``"stimulus"``)
+    fields: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+
+class RegulationRule(Protocol):
+    """A mechano-regulation rule (see the module docstring)."""
+
+    name: str
+    #: names of the element stimuli the rule reads (:data:`tcallus.healing.stimuli.UNITS`)
+    stimuli: tuple[str, ...]
+
+    def regulate(self, stimuli: Mapping[str, np.ndarray]) -> RuleResult: ...
+
+    def parameters_used(self) -> dict: ...
+
+
+class PrendergastRule:
+    """S = gamma/a + v/b and its five bands (Prendergast et al. 1997; module docstring).
+
+    Diagnostic field: ``stimulus`` (S, dimensionless).
+    """
+
+    name = "prendergast"
+    stimuli = ("octahedral_shear_strain", "fluid_velocity_um_s")
+
+    def __init__(self, params: RegulationParams = DEFAULT_PARAMS):
+        self.params = params
+
+    @classmethod
+    def from_config(cls, section=None) -> "PrendergastRule":
+        """From the ``[regulation.prendergast]`` section (its ``params()``); None: defaults."""
+        return cls(DEFAULT_PARAMS if section is None else section.params())
+
+    def regulate(self, stimuli: Mapping[str, np.ndarray]) -> RuleResult:
+        S = stimulus(stimuli["octahedral_shear_strain"], stimuli["fluid_velocity_um_s"],
+                     self.params)
+        return RuleResult(codes=classify(S, self.params), fields={"stimulus": S})
+
+    def parameters_used(self) -> dict:
+        return {"theory": self.name, **{f.name: getattr(self.params, f.name)
+                                        for f in fields(self.params)}}
+
+
+#: ``regulation.theory`` -> factory(the theory's config section, or None for the
+#: defaults) -> rule. The section of theory ``t`` is ``[regulation.<theory_section(t)>]``.
+THEORIES: Mapping[str, Callable[[Any], RegulationRule]] = MappingProxyType({
+    "prendergast": PrendergastRule.from_config,
+})
+
+
+def theory_section(theory: str) -> str:
+    """Attribute / TOML table name of a theory's parameter section (``-`` becomes ``_``)."""
+    return theory.replace("-", "_")
+
+
+def make_rule(theory: str, section=None) -> RegulationRule:
+    """The rule named ``theory`` with the parameters of ``section`` (None: its defaults)."""
+    if theory not in THEORIES:
+        raise ValueError(f"unknown regulation theory {theory!r}; allowed: {', '.join(THEORIES)}")
+    return THEORIES[theory](section)
+
+
+def rule_from_config(regulation) -> RegulationRule:
+    """The rule of a ``[regulation]`` config section: ``regulation.theory`` with the
+    parameters of its own section."""
+    theory = regulation.theory
+    return make_rule(theory, getattr(regulation, theory_section(theory), None))
+
+
+# --------------------------------------------------------------------------
 # rule of mixtures
 # --------------------------------------------------------------------------
 def _fraction(n_over_nmax) -> np.ndarray:
@@ -173,19 +276,12 @@ def mixed_properties(E_tissue, nu_tissue, k_tissue_mm4, n_over_nmax, *,
 
 
 def property_table(resorbed_as: str = "granulation"):
-    """Per-code lookup arrays ``(E [MPa], nu, k [mm^4/(N s)])`` indexed by :class:`TissueCode`.
+    """Per-code lookup arrays ``(E [MPa], nu, k [mm^4/(N s)])`` of Table 1, indexed by
+    :class:`TissueCode` (:func:`tcallus.healing.tissues.property_arrays` without porosity).
 
     The RESORPTION row holds the properties of ``TISSUES[resorbed_as]``.
     """
-    if resorbed_as not in TISSUES:
-        raise ValueError(f"resorbed_as={resorbed_as!r}; allowed: {', '.join(TISSUES)}")
-    n = max(int(c) for c in TissueCode) + 1
-    E, nu, k = np.zeros(n), np.zeros(n), np.zeros(n)
-    for t in TISSUES.values():
-        E[t.code], nu[t.code], k[t.code] = t.E, t.nu, t.permeability_mm4
-    r = TISSUES[resorbed_as]
-    c = int(TissueCode.RESORPTION)
-    E[c], nu[c], k[c] = r.E, r.nu, r.permeability_mm4
+    E, nu, k, _ = property_arrays(TISSUES, resorbed_as)
     return E, nu, k
 
 
@@ -233,19 +329,21 @@ class TissueHistory:
             if not (ok and np.all(self._table[2][[int(c) for c in DIFFERENTIATED_CODES]] > 0)):
                 raise ValueError("TissueHistory: table values must be finite, k > 0")
         shape = (self.window_days, self.n_elements)
-        self._codes = np.zeros(shape, dtype=CODE_DTYPE)
-        self._E = np.zeros(shape)
-        self._nu = np.zeros(shape)
-        self._k = np.zeros(shape)
-        self._head = 0
-        self._count = 0
+        #: the history's state, by name: updated in place, never replaced (a
+        #: :class:`~tcallus.healing.simulation.HealingState` holds these objects)
+        self.arrays = {"codes": np.zeros(shape, dtype=CODE_DTYPE), "E": np.zeros(shape),
+                       "nu": np.zeros(shape), "k": np.zeros(shape),
+                       "head": np.zeros((), dtype=np.int64), "count": np.zeros((), dtype=np.int64)}
+        a = self.arrays
+        self._codes, self._E, self._nu, self._k = a["codes"], a["E"], a["nu"], a["k"]
+        self._head, self._count = a["head"], a["count"]  # 0-d: next row, filled rows
         self._allowed = np.zeros(len(self._table[0]), dtype=bool)
         self._allowed[[int(c) for c in DIFFERENTIATED_CODES]] = True
 
     @property
     def days_filled(self) -> int:
         """Number of days in the window (<= window_days)."""
-        return self._count
+        return int(self._count)
 
     def push(self, codes) -> None:
         """Record one day's differentiated tissue codes (FIBROUS ... RESORPTION)."""
@@ -256,14 +354,14 @@ class TissueHistory:
         if np.any((ci < 0) | (ci >= self._allowed.size)) or not self._allowed[ci].all():
             raise ValueError("TissueHistory.push: codes must be differentiated tissue codes "
                              f"{[int(x) for x in DIFFERENTIATED_CODES]}")
-        h = self._head
+        h = int(self._head)
         self._codes[h] = ci
         E, nu, k = self._table
         np.take(E, ci, out=self._E[h])
         np.take(nu, ci, out=self._nu[h])
         np.take(k, ci, out=self._k[h])
-        self._head = (h + 1) % self.window_days
-        self._count = min(self._count + 1, self.window_days)
+        self._head[...] = (h + 1) % self.window_days
+        self._count[...] = min(int(self._count) + 1, self.window_days)
 
     def mean_properties(self, perm_mixing: str = "linear"):
         """Mean ``(E [MPa], nu, k [mm^4/(N s)])`` over the filled days.
@@ -273,7 +371,7 @@ class TissueHistory:
         """
         if perm_mixing not in PERM_MIXING:
             raise ValueError(f"perm_mixing={perm_mixing!r}; allowed: {', '.join(PERM_MIXING)}")
-        m = self._count
+        m = int(self._count)
         if m == 0:
             full = np.ones(self.n_elements)
             return tuple(a[int(TissueCode.GRANULATION)] * full for a in self._table)
@@ -283,7 +381,7 @@ class TissueHistory:
 
     def code_fractions(self) -> dict[str, np.ndarray]:
         """Fraction of the filled days spent in each differentiated tissue (sums to 1)."""
-        m = self._count
+        m = int(self._count)
         out = {}
         for name, code in _FRACTION_CODES.items():
             out[name] = ((self._codes[:m] == code).mean(axis=0) if m
@@ -298,7 +396,7 @@ class TissueHistory:
         Keys: :data:`FRACTION_NAMES`.
         """
         f = _fraction(n_over_nmax) * np.ones(self.n_elements)
-        if self._count == 0:
+        if int(self._count) == 0:
             out = {name: np.zeros(self.n_elements) for name in FRACTION_NAMES}
             out["granulation"] = np.ones(self.n_elements)
             return out
@@ -309,17 +407,14 @@ class TissueHistory:
 
     # checkpoints -----------------------------------------------------------
     def state_dict(self) -> dict:
-        """Arrays that restore this history exactly (for checkpoints)."""
-        return {"codes": self._codes.copy(), "E": self._E.copy(), "nu": self._nu.copy(),
-                "k": self._k.copy(), "head": np.array(self._head), "count": np.array(self._count)}
+        """Copies of :attr:`arrays`: they restore this history exactly."""
+        return {k: v.copy() for k, v in self.arrays.items()}
 
     def load_state_dict(self, d) -> None:
-        """Restore from :meth:`state_dict` output (shapes must match this history)."""
-        for name, attr in (("codes", "_codes"), ("E", "_E"), ("nu", "_nu"), ("k", "_k")):
+        """Restore from :meth:`state_dict` output, in place (shapes must match)."""
+        for name, own in self.arrays.items():
             a = np.asarray(d[name])
-            if a.shape != getattr(self, attr).shape:
-                raise ValueError(f"checkpoint: tissue history '{name}' has shape {a.shape}, "
-                                 f"expected {getattr(self, attr).shape} (different grid or window)")
-            getattr(self, attr)[...] = a
-        self._head = int(d["head"])
-        self._count = int(d["count"])
+            if a.shape != own.shape:
+                raise ValueError(f"tissue history '{name}' has shape {a.shape}, expected "
+                                 f"{own.shape} (different grid or window)")
+            own[...] = a

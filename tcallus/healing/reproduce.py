@@ -26,13 +26,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from . import figures
+from .cells import ORIGINS as SCENARIOS  # the paper's five scenarios: one per origin
 from .output import read_history
 from .regulation import FRACTION_NAMES
 from .replot import saved_days
 
 log = logging.getLogger(__name__)
 
-SCENARIOS = ("soft_tissue", "periosteum", "marrow", "all", "instant")
 PAPER = {
     "soft_tissue": "initial IFS 0.15; IFS < 0.01 within 7 iterations; bridging ~iteration 11",
     "periosteum": "> 50 % longer than soft tissue to IFS < 0.01",

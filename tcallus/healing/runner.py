@@ -244,7 +244,7 @@ def run_to_folder(config, out: Path, command_line: str = "", quiet: bool = False
     finally:
         prog.close()
         rows = read_history(out / "history.csv") if (out / "history.csv").exists() else []
-        extra = {"origin": config.model.origin, "diffusion_mm2_per_day": sim.D,
+        extra = {**sim.parameters_used(),
                  "elements_active": int(sim.grid.n_active), "dofs": int(sim.poro.system.n),
                  "wall_seconds_this_session": time.perf_counter() - t0,
                  "tcallus_version": __version__, "config_hash": config.hash()}

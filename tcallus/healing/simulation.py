@@ -1,28 +1,35 @@
 """The daily healing loop of Lacroix & Prendergast (2002), paper Fig. 2.
 
-Day 0 analyses the initial callus (granulation tissue everywhere, cells only
-on the origin layer, or everywhere for ``instant``) and applies the first
-differentiation. Each day d >= 1 then
+Day 0 analyses the initial callus (granulation tissue everywhere, cells as the
+cell model starts them) and applies the first differentiation. Each day d >= 1
+then runs, in this order (:meth:`HealingSimulation.advance`):
 
-1. spreads progenitor cells for one day, dn/dt = D lap(n) (eq. 3);
-2. sets element properties by the rule of mixtures (eq. 2) between
+1. **biology**: the cell model advances one day (default: progenitor cells
+   spread by diffusion, dn/dt = D lap(n), eq. 3; :mod:`tcallus.healing.cells`);
+2. **materials**: element properties by the rule of mixtures (eq. 2) between
    granulation tissue and the differentiated tissue, whose properties are
    averaged over the last ``smoothing_days`` days (temporal smoothing);
-3. runs the poroelastic analysis of the 500 N ramp over 0.5 s;
-4. takes the stimuli at peak load (octahedral shear strain gamma, fluid
-   velocity v) and classifies S = gamma/a + v/b into a tissue for the day.
+3. **mechanics**: the poroelastic analysis of the 500 N ramp over 0.5 s;
+4. **stimuli**: the element stimuli at peak load, by name
+   (:mod:`tcallus.healing.stimuli`);
+5. **rule**: the regulation rule (default Prendergast: S = gamma/a + v/b;
+   :mod:`tcallus.healing.regulation`) gives each element's tissue for the day,
+   recorded in the tissue history.
 
 Only callus elements (gap, internal and external callus) differentiate;
-cortex and marrow keep their properties, and cells spread through callus and
-marrow. The loop reports each finished day to observers (writers, progress,
-plots); the physics here does no I/O.
+cortex and marrow keep their properties. The loop reports each finished day
+to observers (writers, progress, plots); the physics here does no I/O.
+
+The state between days (:class:`HealingState`) is a dict of named arrays (the
+cell model's and the tissue history's) plus scalar bookkeeping; the
+checkpoint saves and restores it by name.
 """
 from __future__ import annotations
 
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Iterable, Protocol
+from typing import Callable, Iterable, Mapping, Protocol
 
 import numpy as np
 from scipy import ndimage
@@ -31,18 +38,14 @@ from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
 from ..poro.solvers import SolverError
-from ..poro.stimuli import compute_stimuli
 from . import geometry as geo
-from .diffusion import CellDiffusion
-from .regulation import FRACTION_NAMES, RegulationParams, TissueHistory, classify, mix, stimulus
-from .tissues import M4_TO_MM4, TissueCode
+from .cells import CellModel, make_cell_model
+from .regulation import FRACTION_NAMES, RegulationRule, TissueHistory, mix, rule_from_config
+from .stimuli import Stimuli, check_provided, mechanical_stimuli
+from .tissues import TissueCode, property_arrays
 
 log = logging.getLogger(__name__)
 
-#: the paper's diffusion coefficients (mm^2/day)
-D_SINGLE_ORIGIN = 2.37
-D_ALL_ORIGINS = 0.34
-ORIGINS = ("soft_tissue", "periosteum", "marrow", "all", "instant")
 REGULATED_REGIONS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
 #: regions reported in the history (name -> region codes)
 REPORT_REGIONS = {
@@ -51,42 +54,30 @@ REPORT_REGIONS = {
     "external": (geo.EXTERNAL_CALLUS,),
     "callus": REGULATED_REGIONS,
 }
-TISSUE_TABLE_NAMES = ("granulation", "fibrous", "cartilage", "marrow", "immature_bone",
-                      "mature_bone", "cortical_bone")
+#: prefix of the tissue history's arrays in :attr:`HealingState.arrays`
+HISTORY_PREFIX = "history."
+#: names the checkpoint uses for the scalar bookkeeping (no state array may take them)
+RESERVED_NAMES = ("format_version", "config_hash", "day", "ifs_log", "fraction_log",
+                  "bridged_day")
 
 
 class SimulationError(RuntimeError):
     """A day could not be computed (names the day, region and cause)."""
 
 
-def diffusion_coefficient(config) -> float:
-    """D in mm^2/day: the configured value, or the paper's for the origin."""
-    if config.cells.diffusion > 0:
-        return float(config.cells.diffusion)
-    return D_ALL_ORIGINS if config.model.origin == "all" else D_SINGLE_ORIGIN
-
-
-def tissue_table(config, resorbed_as: str):
-    """Per-code (E MPa, nu, k mm^4/(N s), porosity) arrays from the config."""
-    n = max(int(c) for c in TissueCode) + 1
-    E, nu, k, phi = (np.zeros(n) for _ in range(4))
-    for name in TISSUE_TABLE_NAMES:
-        t = getattr(config.tissues, name)
-        c = int(TissueCode[name.upper()])
-        E[c], nu[c], k[c], phi[c] = t.E, t.nu, t.permeability * M4_TO_MM4, t.porosity
-    r = int(TissueCode[resorbed_as.upper()])
-    c = int(TissueCode.RESORPTION)
-    E[c], nu[c], k[c], phi[c] = E[r], nu[r], k[r], phi[r]
-    return E, nu, k, phi
-
-
 @dataclass
 class HealingState:
-    """Everything needed to continue a run after ``day`` (checkpointable)."""
+    """Everything needed to continue a run after ``day`` (checkpointable).
+
+    ``arrays``: every array of the model state by name: the cell model's
+    (e.g. ``cells``) and the tissue history's (``history.codes``, ...). The
+    history's arrays are updated in place (``history`` is a view of them); the
+    cell model's are replaced each day. The rest is scalar bookkeeping.
+    """
 
     day: int
-    cells: np.ndarray              # (nr, nz) progenitor-cell density
-    history: TissueHistory         # differentiated tissues of the last days
+    arrays: dict[str, np.ndarray]
+    history: TissueHistory         # view of arrays["history.*"]
     ifs_log: list = field(default_factory=list)
     fraction_log: list = field(default_factory=list)
     bridged_day: int | None = None
@@ -107,9 +98,16 @@ class Observer(Protocol):
 
 
 class HealingSimulation:
-    """One healing scenario on one grid; see module docstring."""
+    """One healing scenario on one grid; see module docstring.
 
-    def __init__(self, config):
+    The cell model and the regulation rule come from the config
+    (``cells.model``, ``regulation.theory``) unless given: ``cell_model`` is a
+    factory ``(config, geometry) -> CellModel`` (e.g. a class), ``rule`` a
+    :class:`~tcallus.healing.regulation.RegulationRule`.
+    """
+
+    def __init__(self, config, *, cell_model: Callable[..., CellModel] | None = None,
+                 rule: RegulationRule | None = None):
         self.config = config
         m, g = config.model, config.geometry
         self.geometry = geo.build_callus_model(
@@ -120,13 +118,14 @@ class HealingSimulation:
         self.region = gm.region
         self.regulated = np.isin(gm.region, REGULATED_REGIONS)
         self.origin = m.origin
-        self.D = diffusion_coefficient(config)
         r = config.regulation
-        self.reg_params = RegulationParams(
-            a=r.a, b_um_per_s=r.b, resorption_max=r.mature_bone_above,
-            mature_bone_max=r.immature_bone_above, immature_bone_max=r.cartilage_above,
-            cartilage_max=r.fibrous_above)
-        self.table = tissue_table(config, r.resorbed_tissue)
+        self.rule = rule_from_config(r) if rule is None else rule
+        try:
+            check_provided(self.rule)
+        except ValueError as exc:
+            raise SimulationError(str(exc)) from None
+        #: per-code (E MPa, nu, k mm^4/(N s), porosity) of the configured tissues
+        self.table = property_arrays(config.tissues.table(), r.resorbed_tissue)
         L = config.loading
         bc = BoundaryConditions(fix_ur=gm.axis_nodes, fix_uz=gm.symmetry_nodes,
                                 drained=gm.drained_nodes, load_mode=L.load_mode,
@@ -138,36 +137,68 @@ class HealingSimulation:
             opts = dict(rtol=s.rtol, inner_rtol=s.inner_rtol, maxit=s.max_iterations)
         elif s.name in ("mg-gmres", "auto"):  # mg rtol is per block (see tcallus.poro.multigrid)
             opts = dict(maxit=s.max_iterations)
+        self.cells = (make_cell_model if cell_model is None else cell_model)(config, gm)
         self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
                                      solver=s.name, stab_factor=s.stabilisation, **opts)
-        src = np.zeros_like(self.regulated) if self.origin == "instant" else gm.origin_masks[self.origin]
-        self.cells = CellDiffusion(self.grid, gm.cell_domain, src, n_max=config.cells.n_max)
         self.volumes = self.grid.element_volumes()
-        self._bone_codes = (int(TissueCode.IMMATURE_BONE), int(TissueCode.MATURE_BONE))
+
+    def parameters_used(self) -> dict:
+        """The model parameters this run uses, derived values included (for summary.json):
+        the origin, the cell model's (no diffusion coefficient for "instant") and the
+        rule's."""
+        return {"origin": self.origin, "cells": self.cells.parameters_used(),
+                "regulation": self.rule.parameters_used()}
 
     # state ---------------------------------------------------------------
     def initial_state(self) -> HealingState:
-        gm = self.geometry
-        nmax = self.config.cells.n_max
-        if self.origin == "instant":
-            n = np.where(gm.cell_domain, nmax, 0.0)
-        else:
-            n = np.where(gm.origin_masks[self.origin], nmax, 0.0)
-        hist = TissueHistory(self.grid.n_elements, self.config.regulation.smoothing_days,
-                             resorbed_as=self.config.regulation.resorbed_tissue,
-                             table=self.table[:3])
-        return HealingState(day=-1, cells=n, history=hist)
+        """Day -1: the cell model's initial arrays and an empty tissue history."""
+        r = self.config.regulation
+        hist = TissueHistory(self.grid.n_elements, r.smoothing_days,
+                             resorbed_as=r.resorbed_tissue, table=self.table[:3])
+        arrays = dict(self.cells.initial_arrays())
+        arrays.update({HISTORY_PREFIX + k: v for k, v in hist.arrays.items()})
+        clash = [k for k in arrays if k in RESERVED_NAMES]
+        if clash:
+            raise SimulationError(f"cell model {self.cells.name!r}: state array names "
+                                  f"{', '.join(clash)} are reserved")
+        return HealingState(day=-1, arrays=arrays, history=hist)
 
-    # properties ------------------------------------------------------------
-    def _materials(self, state: HealingState) -> ElementMaterials:
-        """Element properties: fixed tissues by region, rule of mixtures in the callus."""
+    # the day's steps, in order -------------------------------------------------
+    def advance(self, state: HealingState) -> DayResult:
+        """Compute day ``state.day + 1`` in place and return its results."""
+        day = state.day + 1
+        t0 = time.perf_counter()
+        if day > 0:
+            self._biology(state, 1.0)
+        f = self.cells.cell_fraction(state.arrays)
+        mats = self._materials(state, f)
+        res = self._mechanics(day, mats)
+        t_fe = time.perf_counter() - t0
+        st = self._stimuli(day, res.x)
+        codes, rule_fields = self._regulate(day, st, state)
+        state.day = day
+        return self._report(state, f, mats, res, st, codes, rule_fields, t0, t_fe)
+
+    def _biology(self, state: HealingState, dt: float) -> None:
+        """Advance the cell model's arrays by ``dt`` days."""
+        new = self.cells.step(state.arrays, dt)
+        unknown = set(new) - set(self.cells.state_names)
+        if unknown:
+            raise SimulationError(f"cell model {self.cells.name!r} returned arrays "
+                                  f"{', '.join(sorted(unknown))} not in its state_names")
+        state.arrays.update(new)
+
+    def _materials(self, state: HealingState, f: np.ndarray | None = None) -> ElementMaterials:
+        """Element properties: fixed tissues by region, rule of mixtures in the callus
+        with the cell fraction ``f`` (default: the cell model's)."""
         E, nu, k, phi = self.table
         reg = self.region
         base = np.full(reg.shape, int(TissueCode.GRANULATION))
         base[reg == geo.CORTEX] = int(TissueCode.CORTICAL_BONE)
         base[reg == geo.MARROW] = int(TissueCode.MARROW)
         Ee, nue, ke, phie = E[base], nu[base], k[base], phi[base]
-        f = np.clip(state.cells / self.config.cells.n_max, 0.0, 1.0)
+        if f is None:
+            f = self.cells.cell_fraction(state.arrays)
         mode = self.config.regulation.permeability_mixing
         Et, nut, kt = (a.reshape(reg.shape) for a in state.history.mean_properties(mode))
         g = int(TissueCode.GRANULATION)
@@ -177,36 +208,48 @@ class HealingSimulation:
         ke = np.where(R, mix(k[g], kt, f, mode), ke)
         return ElementMaterials(E=Ee, nu=nue, perm=ke, porosity=phie)
 
-    # one day -----------------------------------------------------------------
-    def advance(self, state: HealingState) -> DayResult:
-        """Compute day ``state.day + 1`` in place and return its results."""
-        day = state.day + 1
-        t0 = time.perf_counter()
-        if day > 0 and self.origin != "instant":
-            state.cells = self.cells.step(state.cells, self.D, 1.0)
-        mats = self._materials(state)
+    def _mechanics(self, day: int, mats: ElementMaterials):
+        """The poroelastic ramp with ``mats``; its result (solution at peak load ``x``)."""
         self.poro.set_materials(mats)
         try:
-            res = self.poro.run(self.times, self.forces)
+            return self.poro.run(self.times, self.forces)
         except SolverError as exc:
             raise SimulationError(f"day {day}: poroelastic solve failed: {exc}") from exc
-        t_fe = time.perf_counter() - t0
-        st = compute_stimuli(self.poro.system, res.x, velocity=self.config.regulation.velocity)
-        self._check_finite(day, res.x, st)
-        gamma = st["octahedral_shear_strain"].reshape(self.region.shape)
-        vel = st["fluid_velocity_um_s"].reshape(self.region.shape)
-        S = stimulus(gamma, vel, self.reg_params)
-        codes = classify(S, self.reg_params)
+
+    def _stimuli(self, day: int, x: np.ndarray) -> Stimuli:
+        """The element stimuli of the solution at peak load, checked finite."""
+        st = mechanical_stimuli(self.poro.system, x, self.region.shape,
+                                velocity=self.config.regulation.velocity)
+        self._check_finite(day, x, st)
+        return st
+
+    def _regulate(self, day: int, st: Stimuli, state: HealingState):
+        """The rule's tissue codes of the day, recorded in the tissue history (callus
+        elements only); returns them with the rule's diagnostic fields."""
+        rule = self.rule
+        out = rule.regulate(st)
+        codes = np.asarray(out.codes)
+        if codes.shape != self.region.shape or not np.issubdtype(codes.dtype, np.integer):
+            raise SimulationError(f"day {day}: regulation rule {rule.name!r} returned codes of "
+                                  f"shape {codes.shape} and dtype {codes.dtype}; expected integer "
+                                  f"tissue codes of shape {self.region.shape}")
         codes = np.where(self.regulated, codes, int(TissueCode.RESORPTION))  # unused outside callus
         # record only differentiated codes in the callus; outside it the rows are ignored
-        state.history.push(codes.ravel())
-        state.day = day
+        try:
+            state.history.push(codes.ravel())
+        except ValueError as exc:
+            raise SimulationError(f"day {day}: regulation rule {rule.name!r}: {exc}") from None
+        return codes, dict(out.fields)
+
+    def _report(self, state, f, mats, res, st, codes, rule_fields, t0, t_fe) -> DayResult:
+        """IFS, tissue fractions, bridging, the history row and the day's fields."""
+        day = state.day
         ur, uz, p = self.poro.nodal(res.x)
         ifs = -self.geometry.interfragmentary_strain(uz)
-        fr = state.history.tissue_fractions(
-            np.clip(state.cells / self.config.cells.n_max, 0.0, 1.0).ravel())
+        fr = state.history.tissue_fractions(f.ravel())
         fr = {k: np.where(self.regulated, v.reshape(self.region.shape), 0.0) for k, v in fr.items()}
-        row = self._history_row(day, ifs, fr, gamma, vel, S, state, res, time.perf_counter() - t0, t_fe)
+        row = self._history_row(day, ifs, fr, st, rule_fields, f, res, time.perf_counter() - t0,
+                                t_fe)
         state.ifs_log.append(ifs)
         state.fraction_log.append(np.array([row[f"{r}_{t}"] for r in REPORT_REGIONS
                                             for t in FRACTION_NAMES]))
@@ -214,13 +257,14 @@ class HealingSimulation:
             state.bridged_day = day
         row["bridged"] = int(state.bridged_day is not None)
         fields = {
-            "cells": state.cells.copy(), "E": mats.E.reshape(self.region.shape),
+            **{k: state.arrays[k].copy() for k in self.cells.state_names},
+            "E": mats.E.reshape(self.region.shape),
             "nu": mats.nu.reshape(self.region.shape),
             "permeability_mm4": mats.perm.reshape(self.region.shape),
             "porosity": mats.porosity.reshape(self.region.shape),
-            "stimulus": S, "tissue_code": codes,
+            **rule_fields, "tissue_code": codes,
             **{f"fraction_{k}": v for k, v in fr.items()},
-            **{k: v.reshape(self.region.shape) for k, v in st.items()},
+            **st,
             "u_r": ur, "u_z": uz, "p": p,
         }
         return DayResult(day=day, ifs=ifs, row=row, fields=fields, settled=self.settled(state),
@@ -229,7 +273,7 @@ class HealingSimulation:
     def _check_finite(self, day, x, st):
         if not np.all(np.isfinite(x)):
             raise SimulationError(f"day {day}: non-finite displacement/pressure in the solution")
-        g = st["octahedral_shear_strain"].reshape(self.region.shape)
+        g = st["octahedral_shear_strain"]
         limit = self.config.solver.strain_limit
         bad = ~np.isfinite(g) | (g > limit)
         if bad.any():
@@ -243,8 +287,10 @@ class HealingSimulation:
                 f"= {limit:g}: strain explosion, the small-strain model is invalid there (check "
                 "tissue moduli and the load)")
 
-    def _history_row(self, day, ifs, fr, gamma, vel, S, state, res, seconds, t_fe) -> dict:
+    def _history_row(self, day, ifs, fr, st, rule_fields, f, res, seconds, t_fe) -> dict:
         row = {"day": day, "ifs": ifs}
+        gamma, vel = st["octahedral_shear_strain"], st["fluid_velocity_um_s"]
+        S = rule_fields.get("stimulus")
         V = self.volumes
         for rname, codes in REPORT_REGIONS.items():
             m = np.isin(self.region, codes)
@@ -258,9 +304,10 @@ class HealingSimulation:
         for pname, e in self.geometry.probes.items():
             row[f"probe_{pname}_gamma"] = float(gamma.ravel()[e])
             row[f"probe_{pname}_velocity_um_s"] = float(vel.ravel()[e])
-            row[f"probe_{pname}_stimulus"] = float(S.ravel()[e])
-        row["cells_mean"] = float(np.sum(state.cells[self.geometry.cell_domain] * V[self.geometry.cell_domain])
-                                  / V[self.geometry.cell_domain].sum() / self.config.cells.n_max)
+            if S is not None:
+                row[f"probe_{pname}_stimulus"] = float(S.ravel()[e])
+        dom = self.geometry.cell_domain  # mean cell fraction n/n_max where cells live
+        row["cells_mean"] = float(np.sum(f[dom] * V[dom]) / V[dom].sum())
         row["solver_iterations"] = int(np.sum(res.iterations))
         row["seconds_fe"] = t_fe
         row["seconds"] = seconds

@@ -22,6 +22,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Mapping, NamedTuple
 
 import numpy as np
 
@@ -134,3 +135,32 @@ def tissue(code_or_name) -> Tissue:
                        f"{int(TissueCode.RESORPTION)} maps to the 'resorbed' tissue chosen "
                        "in regulation)")
     return TISSUE_BY_CODE[code]
+
+
+class PropertyTable(NamedTuple):
+    """Per-code lookup arrays indexed by :class:`TissueCode` (length ``max code + 1``)."""
+
+    E: np.ndarray  #: Young's modulus, MPa
+    nu: np.ndarray  #: Poisson's ratio, -
+    k: np.ndarray  #: permeability in solver units, mm^4/(N s)
+    porosity: np.ndarray  #: fluid volume fraction, -
+
+
+def property_arrays(tissues: Mapping[str, Tissue] = TISSUES,
+                   resorbed_as: str = "granulation") -> PropertyTable:
+    """The tissue property table: ``tissues`` (name -> :class:`Tissue`, e.g. the
+    config's ``[tissues.*]``; default Table 1) as arrays indexed by tissue code.
+
+    The RESORPTION row holds the properties of ``tissues[resorbed_as]`` (the
+    tissue a resorbed element takes, see :mod:`tcallus.healing.regulation`).
+    This is the only place the table is laid out by code.
+    """
+    if resorbed_as not in tissues:
+        raise ValueError(f"resorbed_as={resorbed_as!r}; allowed: {', '.join(tissues)}")
+    n = max(int(c) for c in TissueCode) + 1
+    E, nu, k, phi = (np.zeros(n) for _ in range(4))
+    rows = [(int(t.code), t) for t in tissues.values()]
+    rows.append((int(TissueCode.RESORPTION), tissues[resorbed_as]))
+    for c, t in rows:
+        E[c], nu[c], k[c], phi[c] = t.E, t.nu, t.permeability_mm4, t.porosity
+    return PropertyTable(E, nu, k, phi)

@@ -1,0 +1,147 @@
+"""Cell models: the biology step of the daily loop, with its own named state arrays.
+
+A *cell model* is any object with (:class:`CellModel`)::
+
+    name            str, e.g. "diffusion" (cells.model)
+    state_names     names of its per-element state arrays, e.g. ("cells",)
+    initial_arrays() -> {name: array}     its state at day 0
+    step(arrays, dt) -> {name: array}     its state after dt days (new arrays)
+    cell_fraction(arrays) -> array        f = n / n_max in [0, 1] per element
+    parameters_used() -> dict             recorded in summary.json
+
+``arrays`` is the whole healing state (:class:`~tcallus.healing.simulation.HealingState`
+``.arrays``, read only): a model may read arrays of other parts of the state
+(the tissue history, ``history.*``), e.g. to let differentiated cells follow
+the tissue of the last days. ``cell_fraction`` is what the rule of mixtures
+(paper eq. 2) and the tissue fractions use. Arrays have the element grid's
+shape; the interface does not depend on the grid's dimension (a model's
+constructor may). The daily loop stores the returned arrays in the state, and
+the checkpoint saves and restores them by name.
+
+Models are chosen by ``cells.model`` (:data:`CELL_MODELS`: name ->
+factory(config, geometry)); :func:`make_cell_model` builds one.
+
+The paper's model (``"diffusion"``, :class:`DiffusionCells`): progenitor cells
+spread by diffusion from the origin layer, held at ``n = n_max`` there
+(paper eq. 3, numerics in :mod:`tcallus.healing.diffusion`), with the
+diffusion coefficient of :func:`diffusion_coefficient`. Origins
+(:data:`ORIGINS`): the boundary layers of :mod:`tcallus.healing.geometry`
+(paper Fig. 5), or ``"instant"``: cells everywhere from day 0 at ``n_max``,
+and nothing spreads.
+
+Units: days, mm^2/day; densities in the unit of ``n_max`` (normally 1).
+"""
+from __future__ import annotations
+
+import math
+from types import MappingProxyType
+from typing import Callable, Mapping, Protocol
+
+import numpy as np
+
+from .geometry import ORIGIN_LAYERS
+
+#: cell origins: the boundary layers of paper Fig. 5 (soft tissue, periosteum,
+#: marrow, all three) and "instant" (cells everywhere at day 0, n = n_max)
+ORIGINS = tuple(ORIGIN_LAYERS) + ("instant",)
+#: the paper's diffusion coefficients (mm^2/day), section 2.3: one origin, all three
+PAPER_DIFFUSION_SINGLE = 2.37
+PAPER_DIFFUSION_ALL = 0.34
+
+
+def diffusion_coefficient(origin: str, configured: float = 0.0) -> float:
+    """Cell diffusion coefficient D (mm^2/day) the diffusion model uses.
+
+    ``configured`` (``cells.diffusion``) if > 0; otherwise the paper's value
+    for ``origin``: 2.37 for a single origin, 0.34 for "all". 0 for "instant",
+    whatever is configured: the cells are everywhere from day 0, nothing spreads.
+    """
+    if origin not in ORIGINS:
+        raise ValueError(f"origin={origin!r}; allowed: {', '.join(ORIGINS)}")
+    if origin == "instant":
+        return 0.0
+    if configured > 0:
+        return float(configured)
+    return PAPER_DIFFUSION_ALL if origin == "all" else PAPER_DIFFUSION_SINGLE
+
+
+class CellModel(Protocol):
+    """The biology step (see the module docstring)."""
+
+    name: str
+    state_names: tuple[str, ...]
+
+    def initial_arrays(self) -> dict[str, np.ndarray]: ...
+
+    def step(self, arrays: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray]: ...
+
+    def cell_fraction(self, arrays: Mapping[str, np.ndarray]) -> np.ndarray: ...
+
+    def parameters_used(self) -> dict: ...
+
+
+class DiffusionCells:
+    """Progenitor cells by diffusion from an origin layer (paper eq. 3); state ``cells``.
+
+    ``domain``: elements where cells live (callus and marrow); ``source``: the
+    origin layer, held at ``n_max``; ``None`` for the "instant" origin (cells
+    at ``n_max`` on the whole domain from day 0, no spreading). ``D`` in mm^2/day.
+    """
+
+    name = "diffusion"
+    state_names = ("cells",)
+
+    def __init__(self, grid, domain: np.ndarray, source: np.ndarray | None, *, D: float,
+                 n_max: float = 1.0):
+        if not (n_max > 0 and math.isfinite(n_max)):
+            raise ValueError(f"n_max={n_max} must be finite and > 0")
+        self.domain = np.asarray(domain, dtype=bool)
+        self.source = None if source is None else np.asarray(source, dtype=bool)
+        self.D = float(D)
+        self.n_max = float(n_max)
+        self._solver = None
+        if self.source is not None:
+            # imported here: this module is imported by the config, which must not load Taichi
+            from .diffusion import CellDiffusion
+
+            self._solver = CellDiffusion(grid, self.domain, self.source, n_max=self.n_max)
+
+    @classmethod
+    def from_config(cls, config, geometry) -> "DiffusionCells":
+        """``model.origin``, ``cells.diffusion`` and ``cells.n_max`` on a callus model."""
+        origin = config.model.origin
+        D = diffusion_coefficient(origin, config.cells.diffusion)
+        source = None if origin == "instant" else geometry.origin_masks[origin]
+        return cls(geometry.grid, geometry.cell_domain, source, D=D, n_max=config.cells.n_max)
+
+    def initial_arrays(self) -> dict[str, np.ndarray]:
+        mask = self.domain if self.source is None else self.source
+        return {"cells": np.where(mask, self.n_max, 0.0)}
+
+    def step(self, arrays: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
+        if self._solver is None:  # instant: nothing spreads
+            return {"cells": arrays["cells"]}
+        return {"cells": self._solver.step(arrays["cells"], self.D, dt)}
+
+    def cell_fraction(self, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
+        return np.clip(arrays["cells"] / self.n_max, 0.0, 1.0)
+
+    def parameters_used(self) -> dict:
+        out = {"model": self.name, "n_max": self.n_max}
+        if self._solver is not None:
+            out["diffusion_mm2_per_day"] = self.D
+        return out
+
+
+#: ``cells.model`` -> factory(config, geometry) -> cell model
+CELL_MODELS: Mapping[str, Callable[..., CellModel]] = MappingProxyType({
+    "diffusion": DiffusionCells.from_config,
+})
+
+
+def make_cell_model(config, geometry) -> CellModel:
+    """The cell model ``config.cells.model`` on ``geometry`` (a callus model)."""
+    name = config.cells.model
+    if name not in CELL_MODELS:
+        raise ValueError(f"unknown cell model {name!r}; allowed: {', '.join(CELL_MODELS)}")
+    return CELL_MODELS[name](config, geometry)

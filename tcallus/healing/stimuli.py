@@ -1,0 +1,76 @@
+"""The day's element stimuli, by name and with units: what regulation rules read.
+
+:func:`mechanical_stimuli` is the one place where the mechanics' solution at
+peak load becomes named per-element arrays; a regulation rule declares the
+names it needs (``rule.stimuli``) and :func:`check_provided` refuses, before
+day 0, a rule that asks for one the mechanics does not provide. A new stimulus
+(for another theory) is a new entry of :data:`UNITS` and of the mechanics'
+output, not a change of the daily loop.
+
+Every array has the element grid's shape (any dimension); void elements hold 0.
+Strains are tensor strains (tension positive), stresses and pressures MPa
+(tension positive), velocities um/s. Definitions: :mod:`tcallus.poro.stimuli`.
+"""
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Iterator, Mapping
+
+import numpy as np
+
+from ..poro.stimuli import compute_stimuli
+
+#: every stimulus the mechanics provides -> its unit
+UNITS: Mapping[str, str] = MappingProxyType({
+    "eps_rr": "-", "eps_zz": "-", "eps_tt": "-", "eps_rz": "-",
+    "eps_1": "-", "eps_2": "-", "eps_3": "-",  # principal strains, e1 >= e2 >= e3
+    "eps_vol": "-",  # volumetric strain tr(eps)
+    "octahedral_shear_strain": "-",
+    "darcy_flux_um_s": "um/s",
+    "interstitial_velocity_um_s": "um/s",
+    "fluid_velocity_um_s": "um/s",  # the one of regulation.velocity
+    "pore_pressure_mpa": "MPa",
+    "hydrostatic_stress_mpa": "MPa",
+})
+
+
+class Stimuli(Mapping):
+    """Read-only ``name -> per-element array`` with ``units[name]``."""
+
+    def __init__(self, arrays: Mapping[str, np.ndarray], units: Mapping[str, str]):
+        missing = [k for k in arrays if k not in units]
+        if missing:
+            raise ValueError(f"stimuli without a unit: {', '.join(missing)}")
+        self._arrays = dict(arrays)
+        self.units = MappingProxyType({k: units[k] for k in self._arrays})
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self._arrays[name]
+        except KeyError:
+            raise KeyError(f"no stimulus {name!r}; provided: {', '.join(self._arrays)}") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._arrays)
+
+    def __len__(self) -> int:
+        return len(self._arrays)
+
+
+def mechanical_stimuli(system, x: np.ndarray, shape: tuple[int, ...], *,
+                       velocity: str = "interstitial") -> Stimuli:
+    """The element stimuli of the poroelastic solution ``x`` of ``system``, each
+    reshaped to the element grid ``shape``; ``velocity`` picks the definition of
+    ``fluid_velocity_um_s`` (``regulation.velocity``)."""
+    st = compute_stimuli(system, x, velocity=velocity)
+    return Stimuli({k: v.reshape(shape) for k, v in st.items()}, UNITS)
+
+
+def check_provided(rule, provided: Mapping[str, str] = UNITS) -> None:
+    """Raise ``ValueError`` naming every stimulus ``rule.stimuli`` asks for that is not
+    ``provided``."""
+    missing = [n for n in rule.stimuli if n not in provided]
+    if missing:
+        raise ValueError(f"regulation rule {rule.name!r} needs the stimul"
+                         f"{'us' if len(missing) == 1 else 'i'} {', '.join(map(repr, missing))}, "
+                         f"which the mechanics does not provide; provided: {', '.join(provided)}")
