@@ -350,3 +350,17 @@ def test_load_file_value_error_names_file(tmp_path):
     p.write_text("[regulation.prendergast]\na = -1\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: regulation\.prendergast\.a = -1: must be > 0"):
         load_config(p)
+
+
+def test_moved_keys_name_their_new_key(tmp_path):
+    for old, new in C.MOVED_KEYS.items():
+        with pytest.raises(ConfigError, match=rf"^{old} is now {new} \("):
+            _set(f"{old}=0.5")
+    p = tmp_path / "old.toml"
+    p.write_text("[regulation]\na = 0.05\n")
+    with pytest.raises(ConfigError, match=r"old\.toml: regulation\.a is now regulation\.prendergast"
+                                          r"\.a \(each regulation theory has its parameters in its "
+                                          r"own section, \[regulation\.prendergast\]\)"):
+        load_config(p)
+    p.write_text("[regulation.prendergast]\na = 0.05\n")
+    assert load_config(p).regulation.prendergast.a == 0.05
