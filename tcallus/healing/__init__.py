@@ -1,13 +1,21 @@
-"""Biological side of the healing loop (Lacroix & Prendergast 2002).
+"""The healing model of Lacroix & Prendergast (2002).
 
-- :mod:`tcallus.healing.diffusion`: progenitor-cell spreading dn/dt = D lap(n)
-  (paper eq. 3) on the axisymmetric grid, cell-centred finite volumes, explicit
-  Euler substeps in a Taichi kernel.
-- :mod:`tcallus.healing.tissues`: Table 1 tissue properties and the integer
-  tissue codes.
-- :mod:`tcallus.healing.regulation`: Prendergast (1997) mechano-regulation
-  stimulus S = gamma/a + v/b and its tissue bands, the rule of mixtures
-  (paper eq. 2), the 10-day temporal smoothing and the tissue fractions.
+- :mod:`tcallus.healing.geometry`: the axisymmetric callus model (regions, cell
+  origin layers, boundary node sets).
+- :mod:`tcallus.healing.tissues`: Table 1 tissue properties, the integer tissue
+  codes and the per-code property table.
+- :mod:`tcallus.healing.cells`: the cell-model seam (cells.model) and the
+  paper's model, progenitor cells spreading by diffusion (eq. 3) from the
+  origins, with the paper's diffusion coefficients;
+  :mod:`tcallus.healing.diffusion` holds its finite-volume Taichi kernel.
+- :mod:`tcallus.healing.stimuli`: the day's element stimuli by name and unit.
+- :mod:`tcallus.healing.regulation`: the regulation-rule seam
+  (regulation.theory), the Prendergast (1997) rule S = gamma/a + v/b and its
+  bands, the rule of mixtures (paper eq. 2), the 10-day temporal smoothing and
+  the tissue fractions.
+- :mod:`tcallus.healing.simulation`: the daily loop (biology, materials,
+  mechanics, stimuli, rule) and its state of named arrays;
+  :mod:`tcallus.healing.checkpoint` saves and restores that state.
 
 Nothing here initialises Taichi; entry points call :func:`tcallus.runtime.init`.
 """

@@ -1,6 +1,7 @@
 r"""Progenitor-cell spreading: dn/dt = D lap(n) (Lacroix & Prendergast 2002, eq. 3).
 
-Units: lengths mm, time days, D mm^2/day (the paper's 2.37 or 0.34 mm^2/day),
+Units: lengths mm, time days, D mm^2/day (the paper's values:
+:func:`tcallus.healing.cells.diffusion_coefficient`),
 cell density ``n`` in any unit (normally ``n / n_max`` with ``n_max = 1``).
 
 Discretisation

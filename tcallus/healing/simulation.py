@@ -156,11 +156,15 @@ class HealingSimulation:
         hist = TissueHistory(self.grid.n_elements, r.smoothing_days,
                              resorbed_as=r.resorbed_tissue, table=self.table[:3])
         arrays = dict(self.cells.initial_arrays())
-        arrays.update({HISTORY_PREFIX + k: v for k, v in hist.arrays.items()})
-        clash = [k for k in arrays if k in RESERVED_NAMES]
+        name = self.cells.name
+        if set(arrays) != set(self.cells.state_names):
+            raise SimulationError(f"cell model {name!r}: initial arrays {', '.join(arrays)} are "
+                                  f"not its state_names {', '.join(self.cells.state_names)}")
+        clash = [k for k in arrays if k in RESERVED_NAMES or k.startswith(HISTORY_PREFIX)]
         if clash:
-            raise SimulationError(f"cell model {self.cells.name!r}: state array names "
-                                  f"{', '.join(clash)} are reserved")
+            raise SimulationError(f"cell model {name!r}: state array names {', '.join(clash)} "
+                                  f"are reserved (and the prefix {HISTORY_PREFIX!r})")
+        arrays.update({HISTORY_PREFIX + k: v for k, v in hist.arrays.items()})
         return HealingState(day=-1, arrays=arrays, history=hist)
 
     # the day's steps, in order -------------------------------------------------
