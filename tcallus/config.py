@@ -799,7 +799,7 @@ class Config(_Section):
 
         :func:`tcallus.healing.cells.diffusion_coefficient` of ``model.origin`` and
         ``cells.diffusion``: the configured value if > 0, else the paper's for the
-        origin (2.37 for a single origin, 0.34 for "all"); 0 for "instant".
+        origin; 0 for "instant" (nothing spreads).
         """
         return _cells.diffusion_coefficient(self.model.origin, self.cells.diffusion)
 

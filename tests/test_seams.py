@@ -83,6 +83,7 @@ def test_custom_cell_model_and_rule_plug_in():
         # the model's arrays are the day's fields, the rule's diagnostics too
         np.testing.assert_array_equal(r.fields["growth_factor"], st.arrays["growth_factor"])
         assert "shear_ratio" in r.fields and "stimulus" not in r.fields
+        assert set(UNITS) <= set(r.fields)  # every declared stimulus is computed
         g = r.fields["octahedral_shear_strain"]
         want = np.where(g > 0.05, TissueCode.FIBROUS, TissueCode.MATURE_BONE)
         np.testing.assert_array_equal(r.fields["tissue_code"][sim.regulated], want[sim.regulated])

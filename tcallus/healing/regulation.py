@@ -18,6 +18,10 @@ FIBROUS ... RESORPTION) of the same shape, plus optional diagnostic fields
 written with the day's output. Rules are chosen by name,
 ``regulation.theory`` (:data:`THEORIES`), each with its parameters in its own
 config section ``[regulation.<theory>]``; :func:`rule_from_config` builds one.
+A rule that predicts tissue fractions or rates instead of one code per
+element (the fuzzy-logic rule of the Ulm group) will add a ``fractions``
+member to :class:`RuleResult` with the matching update of the tissue history;
+today the loop takes codes.
 
 Prendergast (1997)
 ------------------
