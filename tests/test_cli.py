@@ -35,7 +35,7 @@ def test_config_show_parses_back():
     assert r.returncode == 0, r.stderr
     d = tomllib.loads(r.stdout)
     assert d["model"]["origin"] == "marrow"
-    assert d["regulation"]["a"] == 0.0375
+    assert d["regulation"]["prendergast"]["a"] == 0.0375
 
 
 @pytest.mark.parametrize("args, words", [
