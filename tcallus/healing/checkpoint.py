@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from .output import atomic_write_bytes
 from .simulation import RESERVED_NAMES, HealingState
 
@@ -29,7 +30,7 @@ CHECKPOINT = Path("state") / "checkpoint.npz"
 FORMAT_VERSION = 2
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint is missing, corrupt or belongs to another configuration or model."""
 
 
