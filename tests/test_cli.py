@@ -38,14 +38,14 @@ def test_config_show_parses_back():
     assert r.returncode == 0, r.stderr
     d = tomllib.loads(r.stdout)
     assert d["model"]["origin"] == "marrow"
-    assert d["regulation"]["a"] == 0.0375
+    assert d["regulation"]["prendergast"]["a"] == 0.0375
 
 
 @pytest.mark.parametrize("args, words", [
     (["run", "--set", "model.origrin=all"], ["model.origrin", "did you mean"]),
     (["run", "--origin", "marow"], ["model.origin", "marrow"]),
     (["run", "--set", "geometry.gap=100"], ["geometry.gap"]),
-    (["run", "--set", "regulation.a=-1"], ["regulation.a", "> 0"]),
+    (["run", "--set", "regulation.prendergast.a=-1"], ["regulation.prendergast.a", "> 0"]),
     (["run", "--config", "/nonexistent/x.toml"], ["x.toml"]),
     (["verify", "--set", "nosuch=1"], ["nosuch"]),
     (["plot", "/nonexistent/run"], ["history.csv"]),
