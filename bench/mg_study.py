@@ -102,8 +102,9 @@ def run_splu(case) -> tuple[dict, list]:
 
 
 def make(name: str, **options):
-    from tcallus.poro.multigrid import AutoSolver, MultigridGMRES
-    from tcallus.poro.solvers import make_solver
+    from tcallus.linsolve.auto import AutoSolver
+    from tcallus.linsolve.multigrid.gmres import MultigridGMRES
+    from tcallus.linsolve.registry import make_solver
 
     if name == "mg-gmres":
         return MultigridGMRES(**options)
@@ -136,7 +137,7 @@ def run_model(case, name: str, **options) -> tuple[dict, list, object]:
 
 def warm_start_study(case, model, ref) -> dict:
     """Iterations per step of mg-gmres for the four initial guesses (same matrices)."""
-    from tcallus.poro.multigrid import MultigridGMRES
+    from tcallus.linsolve.multigrid.gmres import MultigridGMRES
 
     times, forces = _history()
     system = model.system

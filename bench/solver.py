@@ -80,16 +80,16 @@ class PardisoPeer:
     def __new__(cls):
         import pypardiso  # noqa: F401  (ImportError -> "not installed")
 
-        from tcallus.poro.solvers import StepSolver
+        from tcallus.linsolve.base import LinearSolver as StepSolver
 
         class _Pardiso(StepSolver):
             name = "pypardiso"
 
-            def _setup(self, system, dt):
+            def _setup(self, system):
                 import scipy.sparse as sp
                 from pypardiso import PyPardisoSolver
 
-                self._A = system.matrix(dt)
+                self._A = system.matrix()
                 self._Au = sp.triu(self._A, format="csr")
                 self._ps = PyPardisoSolver(mtype=-2)
                 self._ps.factorize(self._Au)
@@ -104,7 +104,8 @@ class PardisoPeer:
 def make(name: str):
     """A fresh solver by name: tcallus's (make_solver), ``direct-superlu`` (the
     direct solver's SuperLU method), ``pypardiso`` (peer), ``taichi-ldlt``."""
-    from tcallus.poro.solvers import DirectSolver, make_solver
+    from tcallus.linsolve.direct.solver import DirectSolver
+    from tcallus.linsolve.registry import make_solver
 
     if name == "direct-superlu":
         return DirectSolver(method="superlu")
@@ -114,7 +115,7 @@ def make(name: str):
         return make_solver(name)
     except ValueError:
         if name == "taichi-ldlt":
-            from tcallus.poro.taichi_direct import TaichiLDLTSolver
+            from tcallus.linsolve.direct.taichi_ldlt import TaichiLDLTSolver
 
             return TaichiLDLTSolver()
         raise
@@ -200,7 +201,7 @@ def scipy_baseline(case: Case, trace: bool, refine_steps: int = 4, repeat: int =
 def run_solver(case: Case, name: str, budget: float, trace: bool) -> dict:
     """One day with tcallus's PoroelasticModel and solver ``name``."""
     from tcallus.poro.ramp import PoroelasticModel, ramp_history
-    from tcallus.poro.solvers import SolverError
+    from tcallus.linsolve.base import SolverError
 
     times, forces = ramp_history(PEAK_FORCE_N, RAMP_TIME_S, RAMP_STEPS)
     row = {"status": "ok"}
@@ -267,7 +268,7 @@ def compile_times(case: Case, solvers) -> dict:
     model. With the offline cache on, a "first call" loads the kernel from the
     cache if it is there (use --cold-cache for true compile times)."""
     from tcallus.poro.assembly import PoroSystem
-    from tcallus.poro.solvers import TaichiJacobiPCG
+    from tcallus.linsolve.cg.schur_cg import TaichiJacobiPCG
     from tcallus.runtime import current_arch
 
     out = {}
@@ -301,7 +302,7 @@ def compile_times(case: Case, solvers) -> dict:
     if "taichi-ldlt" in solvers and current_arch() in (None, "cpu"):
         import taichi as ti
 
-        from tcallus.poro.taichi_direct import _fill_triplets
+        from tcallus.linsolve.direct.taichi_ldlt import _fill_triplets
 
         rows = ti.ndarray(ti.i32, 4)
         cols = ti.ndarray(ti.i32, 4)

@@ -31,14 +31,14 @@ if str(_ROOT) not in sys.path:
 def run_level(level: int, procs: int, repeat: int, solves: int = 10) -> dict:
     from bench.common import RAMP_STEPS, RAMP_TIME_S, setup
     from tcallus.poro.assembly import PoroSystem
-    from tcallus.poro.mf_team import SubtreeTeam
-    from tcallus.poro.multifrontal import MultifrontalFactor, Symbolic
+    from tcallus.linsolve.direct.mf_team import SubtreeTeam
+    from tcallus.linsolve.direct.multifrontal import MultifrontalFactor, Symbolic
 
     case = setup(level)
     system = PoroSystem(case.grid, case.bc)
     system.set_materials(case.materials)
     A = system.matrix(RAMP_TIME_S / RAMP_STEPS)
-    sym = Symbolic(system.grid, system.dofs, A)
+    sym = Symbolic(system.hints, system.dofs.n_u, A)
     b = np.random.default_rng(0).standard_normal(system.n)
     t0 = time.perf_counter()
     team = SubtreeTeam(sym, procs)

@@ -235,7 +235,7 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
         from .healing.runner import RunIOError
         from .healing.simulation import SimulationError
-        from .poro.solvers import SolverError
+        from .linsolve.base import SolverError
 
         if isinstance(exc, (SolverError, SimulationError, RunIOError)):
             print(f"tcallus: run failed: {exc}", file=sys.stderr)

@@ -7,7 +7,7 @@ from tcallus.healing.geometry import build_callus_model
 from tcallus.poro.assembly import ElementMaterials, PoroSystem
 from tcallus.poro.dofs import BoundaryConditions, DofMap
 from tcallus.poro.ramp import PoroelasticModel, ramp_history
-from tcallus.poro.solvers import make_solver
+from tcallus.linsolve.registry import make_solver
 from tcallus.poro.stimuli import compute_stimuli
 
 

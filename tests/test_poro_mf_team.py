@@ -1,5 +1,5 @@
 """The multifrontal factorisation and solves on worker processes
-(tcallus.poro.mf_team): the same factor bit for bit, the same solutions, a
+(tcallus.linsolve.direct.mf_team): the same factor bit for bit, the same solutions, a
 deterministic result, and a clean fallback when a worker dies."""
 import logging
 import os
@@ -9,9 +9,9 @@ import pytest
 
 from bench.common import setup
 from tcallus.poro.assembly import PoroSystem
-from tcallus.poro.mf_team import SubtreeTeam
-from tcallus.poro.multifrontal import FactorisationError, MultifrontalFactor, Symbolic
-from tcallus.poro.solvers import DirectSolver
+from tcallus.linsolve.direct.mf_team import SubtreeTeam
+from tcallus.linsolve.direct.multifrontal import FactorisationError, MultifrontalFactor, Symbolic
+from tcallus.linsolve.direct.solver import DirectSolver
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def callus():
 @pytest.fixture(scope="module")
 def sym(callus):
     system, A, _ = callus
-    return Symbolic(system.grid, system.dofs, A, leaf=16)  # more fronts, more subtrees
+    return Symbolic(system.hints, system.dofs.n_u, A, leaf=16)  # more fronts, more subtrees
 
 
 @pytest.mark.parametrize("procs", [2, 3])
@@ -82,7 +82,7 @@ def test_a_dead_worker_falls_back_to_one_process(callus, caplog):
         team = s._team
         team.procs[0].kill()
         team.procs[0].wait()
-        with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
+        with caplog.at_level(logging.WARNING, logger="tcallus.linsolve.direct.solver"):
             x = s.solve(b)
         assert "worker processes failed" in caplog.text
         assert s._team is None and s._mf.team is None
@@ -117,9 +117,9 @@ def test_a_front_that_is_not_definite_in_a_worker_raises(callus, sym):
 
 def test_no_room_in_shared_memory_means_one_process(callus, monkeypatch, caplog):
     system, A, b = callus
-    monkeypatch.setattr("tcallus.poro.mf_team.shared_memory_free", lambda: 1024)
+    monkeypatch.setattr("tcallus.linsolve.direct.mf_team.shared_memory_free", lambda: 1024)
     s = DirectSolver(threads=2)
-    with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
+    with caplog.at_level(logging.WARNING, logger="tcallus.linsolve.direct.solver"):
         s.prepare(system, 0.05)
     assert "could not start 2 worker processes" in caplog.text and "/dev/shm" in caplog.text
     assert s._team is None and s.active_method == "multifrontal"
@@ -132,7 +132,7 @@ def test_a_worker_that_cannot_start_is_reported_at_once(sym, monkeypatch):
     tcallus) is a TeamError within seconds, not a hang."""
     import time
 
-    from tcallus.poro.mf_team import TeamError
+    from tcallus.linsolve.direct.mf_team import TeamError
 
     real = __import__("subprocess").Popen
 

@@ -1,4 +1,4 @@
-"""The multifrontal signed-Cholesky factorisation (tcallus.poro.multifrontal)
+"""The multifrontal signed-Cholesky factorisation (tcallus.linsolve.direct.multifrontal)
 against scipy's SuperLU on the same assembled step matrices."""
 import logging
 
@@ -9,9 +9,10 @@ import scipy.sparse.linalg as spla
 from tcallus.healing import geometry as geo
 from tcallus.poro.assembly import ElementMaterials, PoroSystem
 from tcallus.poro.dofs import BoundaryConditions
-from tcallus.poro.multifrontal import (FactorisationError, MultifrontalFactor, Symbolic,
+from tcallus.linsolve.direct.multifrontal import (FactorisationError, MultifrontalFactor, Symbolic,
                                        task_roots)
-from tcallus.poro.solvers import DirectSolver
+from tcallus.linsolve.base import StepSystem
+from tcallus.linsolve.direct.solver import DirectSolver
 
 K_SI = 1e12
 DT = 0.05
@@ -55,7 +56,7 @@ def refined_splu(A, b):
 def callus():
     system = callus_system(h=1.0)
     A = system.matrix(DT)
-    return system, A, Symbolic(system.grid, system.dofs, A)
+    return system, A, Symbolic(system.hints, system.dofs.n_u, A)
 
 
 def rhs_for(A, seed=0):
@@ -91,7 +92,7 @@ def test_factor_reconstructs_the_matrix():
     """L J L^T == A entry by entry on a small system (dense check)."""
     system = callus_system(h=3.0, seed=1)
     A = system.matrix(DT)
-    sym = Symbolic(system.grid, system.dofs, A, leaf=4)
+    sym = Symbolic(system.hints, system.dofs.n_u, A, leaf=4)
     F = MultifrontalFactor(sym, A)
     n = system.n
     L = np.zeros((n, n))
@@ -109,7 +110,7 @@ def test_leaf_size_changes_nothing_but_rounding(callus, leaf):
     system, A, sym = callus
     b = rhs_for(A, 2)
     x0 = MultifrontalFactor(sym, A).solve(b)
-    x = MultifrontalFactor(Symbolic(system.grid, system.dofs, A, leaf=leaf), A).solve(b)
+    x = MultifrontalFactor(Symbolic(system.hints, system.dofs.n_u, A, leaf=leaf), A).solve(b)
     assert np.abs(x - x0).max() / np.abs(x0).max() < 1e-10
 
 
@@ -137,7 +138,7 @@ def test_rigid_platen_unknown_shared_by_many_nodes():
     system = callus_system(h=1.5, load_mode="rigid", seed=4)
     assert system.dofs.load_dof >= 0
     A = system.matrix(DT)
-    sym = Symbolic(system.grid, system.dofs, A)
+    sym = Symbolic(system.hints, system.dofs.n_u, A)
     assert system.dofs.load_dof in sym.fronts[-1].own  # eliminated last, at the root
     b = rhs_for(A, 5)
     x = MultifrontalFactor(sym, A).solve(b)
@@ -172,16 +173,13 @@ def test_not_quasi_definite_raises_and_direct_falls_back(callus, caplog):
     with pytest.raises(FactorisationError, match="not definite"):
         MultifrontalFactor(sym, bad)
 
-    class Fake:  # a "system" whose matrix is the bad one
-        def __init__(self):
-            self.grid, self.dofs, self.version = system.grid, system.dofs, 0
-
-        def matrix(self, dt):
-            return bad
+    st = system.step_system(DT)  # a step system whose matrix is the bad one
+    fake = StepSystem(K=st.K, Q=st.Q, C=st.C, hints=system.hints, structure="bad", dt=DT,
+                      full=lambda: bad)
 
     solver = DirectSolver()
-    with caplog.at_level(logging.WARNING, logger="tcallus.poro.solvers"):
-        solver.prepare(Fake(), DT)
+    with caplog.at_level(logging.WARNING, logger="tcallus.linsolve.direct.solver"):
+        solver.prepare(fake)
     assert "falling back" in caplog.text and solver.active_method == "colamd"
     b = rhs_for(A, 8)
     x = solver.solve(b)

@@ -6,10 +6,13 @@ from bench.common import setup
 from tcallus.grid import AxisymGrid
 from tcallus.poro.assembly import ElementMaterials, PoroSystem
 from tcallus.poro.dofs import BoundaryConditions
-from tcallus.poro.multigrid import (AutoSolver, Hierarchy, MultigridGMRES, coarsen_axis,
-                                    p_node_maps, prolongations, u_node_maps)
+from tcallus.linsolve.auto import AutoSolver
+from tcallus.linsolve.multigrid.gmres import MultigridGMRES
+from tcallus.linsolve.multigrid.hierarchy import (Hierarchy, coarsen_axis, p_node_maps,
+                                                  prolongations, u_node_maps)
 from tcallus.poro.ramp import PoroelasticModel, ramp_history
-from tcallus.poro.solvers import SolverError, make_solver
+from tcallus.linsolve.base import SolverError
+from tcallus.linsolve.registry import make_solver
 
 DT = 0.05
 
@@ -33,7 +36,7 @@ def fine():
 
 
 def u_hierarchy(system, cycle=(2, 2)):
-    maps, tied = u_node_maps(system.grid, system.dofs)
+    maps, tied = u_node_maps(system.hints)
     Ps = prolongations(system.grid.r_nodes, system.grid.z_nodes, maps, tied, coarse_size=150)
     return Hierarchy(system.K, Ps, cycle)
 
@@ -74,7 +77,7 @@ def test_axis_interpolation_follows_graded_coordinates():
 
 def test_prolongation_drops_fixed_and_keeps_galerkin_spd(coarse):
     _, system = coarse
-    maps, tied = u_node_maps(system.grid, system.dofs)
+    maps, tied = u_node_maps(system.hints)
     Ps = prolongations(system.grid.r_nodes, system.grid.z_nodes, maps, tied, coarse_size=100)
     assert len(Ps) >= 2
     assert Ps[0].shape[0] == system.dofs.n_u
@@ -90,7 +93,7 @@ def test_prolongation_drops_fixed_and_keeps_galerkin_spd(coarse):
 def test_pressure_prolongation_excludes_drained_nodes(coarse):
     _, system = coarse
     Ps = prolongations(system.grid.r_nodes, system.grid.z_nodes,
-                       p_node_maps(system.grid, system.dofs), -1, coarse_size=50)
+                       p_node_maps(system.hints, system.dofs.n_u), -1, coarse_size=50)
     assert Ps[0].shape[0] == system.dofs.n_p
     assert all(P.shape[1] < P.shape[0] for P in Ps)
 
@@ -129,9 +132,9 @@ def test_taichi_matvec_and_preconditioner(coarse):
     x = np.random.default_rng(1).standard_normal(system.n)
     assert np.abs(solver.matvec(x) - A @ x).max() <= 1e-13 * np.abs(A @ x).max()
     # block upper triangular: y_p = -S^-1 r_p, y_u = K^-1 (r_u + Q y_p), one V-cycle each
-    nu_ = system.dofs.n_u
-    yp = -solver._hp.reference().vcycle(x[nu_:])
-    yu = solver._hu.reference().vcycle(x[:nu_] + system.Q @ yp)
+    n_u = system.dofs.n_u
+    yp = -solver._hp.reference().vcycle(x[n_u:])
+    yu = solver._hu.reference().vcycle(x[:n_u] + system.Q @ yp)
     got = solver.precondition(x)
     want = np.concatenate([yu, yp])
     assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()

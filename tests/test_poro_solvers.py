@@ -7,7 +7,8 @@ from tcallus.healing import geometry as geo
 from tcallus.poro.assembly import ElementMaterials, PoroSystem
 from tcallus.poro.dofs import BoundaryConditions, traction_load_vector
 from tcallus.poro.ramp import PoroelasticModel, ramp_history
-from tcallus.poro.solvers import SolverError, make_solver
+from tcallus.linsolve.base import SolverError
+from tcallus.linsolve.registry import make_solver
 
 K_SI = 1e12  # m^4/(N s) -> mm^4/(N s)
 DT = 0.5 / 3
@@ -64,8 +65,8 @@ def test_blocks_and_step_matrix_are_symmetric(small):
         A = A.toarray()
         assert np.abs(A - A.T).max() <= 1e-12 * np.abs(A).max(), name
     A = system.matrix(DT).toarray()
-    nu_ = system.dofs.n_u
-    assert np.allclose(A[:nu_, nu_:], -system.Q.toarray(), rtol=0, atol=0)
+    n_u = system.dofs.n_u
+    assert np.allclose(A[:n_u, n_u:], -system.Q.toarray(), rtol=0, atol=0)
 
 
 def test_stiffness_is_positive_definite(small):

@@ -27,10 +27,11 @@ from typing import Iterable, Protocol
 import numpy as np
 from scipy import ndimage
 
+from ..linsolve.base import SolverError
+from ..linsolve.registry import solver_from_config
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
-from ..poro.solvers import SolverError
 from ..poro.stimuli import compute_stimuli
 from . import geometry as geo
 from .diffusion import CellDiffusion
@@ -132,14 +133,9 @@ class HealingSimulation:
                                 drained=gm.drained_nodes, load_mode=L.load_mode,
                                 load_nodes=gm.load_nodes, load_faces=gm.load_faces)
         self.times, self.forces = ramp_history(L.peak_force, L.ramp_time, L.ramp_steps)
-        s = config.solver
-        opts = {}
-        if s.name == "jacobi-cg":
-            opts = dict(rtol=s.rtol, inner_rtol=s.inner_rtol, maxit=s.max_iterations)
-        elif s.name in ("mg-gmres", "auto"):  # mg rtol is per block (see tcallus.poro.multigrid)
-            opts = dict(maxit=s.max_iterations)
         self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
-                                     solver=s.name, stab_factor=s.stabilisation, **opts)
+                                     solver=solver_from_config(config.solver),
+                                     stab_factor=config.solver.stabilisation)
         src = np.zeros_like(self.regulated) if self.origin == "instant" else gm.origin_masks[self.origin]
         self.cells = CellDiffusion(self.grid, gm.cell_domain, src, n_max=config.cells.n_max)
         self.volumes = self.grid.element_volumes()
@@ -262,6 +258,7 @@ class HealingSimulation:
         row["cells_mean"] = float(np.sum(state.cells[self.geometry.cell_domain] * V[self.geometry.cell_domain])
                                   / V[self.geometry.cell_domain].sum() / self.config.cells.n_max)
         row["solver_iterations"] = int(np.sum(res.iterations))
+        row["newton_iterations"] = int(np.sum(res.newton_iterations))
         row["seconds_fe"] = t_fe
         row["seconds"] = seconds
         return row

@@ -12,9 +12,17 @@ gradient term of Aguilar et al. (2008), beta = h^2 / (4 (lam + 2 mu)), which
 removes the checkerboard in the undrained limit and vanishes at steady state;
 backward Euler in time.
 
-Modules: ``elements`` (Taichi element kernels), ``dofs`` (boundary conditions
-and unknown numbering), ``assembly`` (global blocks K, Q, H, L, M), ``solvers``
-(direct and Jacobi-PCG Schur solvers behind one interface), ``ramp`` (time
-stepping of a load history), ``stimuli`` (per-element strains, fluid velocity,
-stresses).
+Modules:
+
+* ``elements``: Taichi element kernels (stiffness, coupling, Darcy,
+  stabilisation, storage; centroid strains and pressure gradients);
+* ``dofs``: boundary conditions, the numbering of unknowns, load vectors;
+* ``assembly``: element materials and the global blocks K, Q, H, L, M
+  (:class:`PoroSystem`), the step systems handed to the linear solvers
+  (:mod:`tcallus.linsolve`) with their grid hints and Schur-complement
+  diagonal;
+* ``formulation``: the formulation seam (residual and tangent of a step);
+* ``small_strain``: the linear small-strain formulation;
+* ``ramp``: load histories and the Newton driver of each backward-Euler step;
+* ``stimuli``: per-element strains, fluid velocity and stresses.
 """

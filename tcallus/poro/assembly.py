@@ -14,6 +14,7 @@ day) only reruns the element kernel and a bincount.
 """
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ import scipy.sparse as sp
 import taichi as ti
 
 from ..grid import AxisymGrid
+from ..linsolve.base import GridHints, StepSystem
 from . import elements
 from .dofs import BoundaryConditions, DofMap
 
@@ -71,6 +73,12 @@ class ElementMaterials:
         m.validate(grid.active.ravel())
         return m
 
+    def lame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lame parameters (lam, mu) (MPa) of the drained solid from E and nu."""
+        lam = self.E * self.nu / ((1 + self.nu) * (1 - 2 * self.nu))
+        mu = self.E / (2 * (1 + self.nu))
+        return lam, mu
+
     def validate(self, active: np.ndarray) -> None:
         """Range checks on the active elements; errors name the property."""
         checks = (
@@ -112,11 +120,20 @@ class _Scatter:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
 
 
+#: the drained moduli that :meth:`PoroSystem.schur_mass` can divide by (MPa)
+SCHUR_MODULI = {"bulk": lambda lam, mu: lam + 2 * mu / 3, "plane": lambda lam, mu: lam + mu,
+                "aggregate": lambda lam, mu: lam + 2 * mu}
+
+_STRUCTURES = itertools.count(1)
+
+
 class PoroSystem:
     """Assembled blocks of the poroelastic problem on one grid.
 
     Create once per grid and boundary conditions; call :meth:`set_materials`
-    whenever the element properties change.
+    whenever the element properties change. :meth:`step_system` hands the
+    blocks of one step to a linear solver
+    (:class:`~tcallus.linsolve.base.StepSystem`).
     """
 
     def __init__(self, grid: AxisymGrid, bc: BoundaryConditions, *, stab_factor: float = 0.25):
@@ -134,12 +151,12 @@ class PoroSystem:
         act = grid.active.ravel()
         gu = np.where(act[:, None], gu, -1)
         gp = np.where(act[:, None], gp, -1)
-        nu_, np_ = self.dofs.n_u, self.dofs.n_p
-        gpl = np.where(gp >= 0, gp - nu_, -1)
+        n_u, n_p = self.dofs.n_u, self.dofs.n_p
+        gpl = np.where(gp >= 0, gp - n_u, -1)
         t0 = time.perf_counter()
-        self._sK = _Scatter(np.repeat(gu, 8, axis=1).ravel(), np.tile(gu, (1, 8)).ravel(), (nu_, nu_))
-        self._sQ = _Scatter(np.repeat(gu, 4, axis=1).ravel(), np.tile(gpl, (1, 8)).ravel(), (nu_, np_))
-        self._sP = _Scatter(np.repeat(gpl, 4, axis=1).ravel(), np.tile(gpl, (1, 4)).ravel(), (np_, np_))
+        self._sK = _Scatter(np.repeat(gu, 8, axis=1).ravel(), np.tile(gu, (1, 8)).ravel(), (n_u, n_u))
+        self._sQ = _Scatter(np.repeat(gu, 4, axis=1).ravel(), np.tile(gpl, (1, 8)).ravel(), (n_u, n_p))
+        self._sP = _Scatter(np.repeat(gpl, 4, axis=1).ravel(), np.tile(gpl, (1, 4)).ravel(), (n_p, n_p))
         log.debug("sparsity setup %.3f s", time.perf_counter() - t0)
         f64 = ti.f64
         self._r = ti.ndarray(f64, grid.r_nodes.size)
@@ -159,6 +176,13 @@ class PoroSystem:
         self.materials: ElementMaterials | None = None
         self.version = 0  # increments with every material update
         self._full = None  # (source of each entry, indices, indptr, shape) of matrix()
+        #: what the step systems of this grid and these boundary conditions share
+        self.structure = next(_STRUCTURES)
+        self.hints = GridHints(axes=(grid.r_nodes, grid.z_nodes),
+                               node_dofs=np.stack([self.dofs.ur, self.dofs.uz, self.dofs.p],
+                                                  axis=1),
+                               active=grid.active_nodes().ravel(), tied=int(self.dofs.load_dof))
+        self._step: StepSystem | None = None
 
     @property
     def n(self) -> int:
@@ -186,6 +210,42 @@ class PoroSystem:
         pressure blocks (entries that happen to cancel stay as explicit zeros)."""
         H, L, M = self.H, self.L, self.M
         return sp.csr_matrix((dt * H.data + L.data + M.data, H.indices, H.indptr), shape=H.shape)
+
+    def schur_mass(self, modulus: str = "bulk", scale: float = 1.0) -> np.ndarray:
+        """Diagonal (n_p,) that makes C + diag(.) a parameter-robust approximation
+        of the pressure Schur complement C + Q^T K^-1 Q: the lumped r-weighted
+        mass M_p over a drained modulus, alpha^2 vol / (4 K_dr) per element node
+        (1/MPa mm^3), with K_dr = ``SCHUR_MODULI[modulus](lam, mu) / scale``
+        ("bulk": lam + 2 mu / 3, "plane": lam + mu, "aggregate": lam + 2 mu).
+        """
+        if modulus not in SCHUR_MODULI:
+            raise ValueError(f"schur modulus={modulus!r}; allowed: {', '.join(SCHUR_MODULI)}")
+        g = self.grid
+        m = self.materials
+        lam, mu = m.lame()
+        act = g.active.ravel()
+        kdr = np.where(act, SCHUR_MODULI[modulus](lam, mu) / scale, 1.0)
+        w = np.zeros(act.size)
+        w[act] = g.element_volumes().ravel()[act] / 4.0 * m.alpha[act] ** 2 / kdr[act]
+        _, gp = self.dofs.element_dofs(g)
+        gpl = gp - self.dofs.n_u
+        ok = (gp >= 0) & act[:, None]
+        diag = np.zeros(self.dofs.n_p)
+        np.add.at(diag, gpl[ok], np.repeat(w[:, None], 4, axis=1)[ok])
+        return diag
+
+    def step_system(self, dt: float) -> StepSystem:
+        """The linear system of one backward-Euler step of ``dt`` (s) with the
+        current materials; the same object while (materials, dt to 12 digits)
+        stay the same, so a solver sets up once per day."""
+        st = self._step
+        if st is None or st.key != (self.structure, self.version, float(f"{dt:.12g}")):
+            dt = float(dt)
+            st = StepSystem(K=self.K, Q=self.Q, C=self.pp_block(dt), hints=self.hints,
+                            schur_mass=self.schur_mass, structure=self.structure,
+                            version=self.version, dt=dt, full=lambda: self.matrix(dt))
+            self._step = st
+        return st
 
     def matrix(self, dt: float) -> sp.csr_matrix:
         """Full symmetric indefinite step matrix [[K, -Q], [-Q^T, -C]].
@@ -217,8 +277,8 @@ class PoroSystem:
 
     def rhs(self, f_u: np.ndarray, x_old: np.ndarray) -> np.ndarray:
         """Right-hand side of a step from the load vector and previous state."""
-        nu_ = self.dofs.n_u
-        u_old, p_old = x_old[:nu_], x_old[nu_:]
+        n_u = self.dofs.n_u
+        u_old, p_old = x_old[:n_u], x_old[n_u:]
         g = -(self.Q.T @ u_old) - (self.L @ p_old) - (self.M @ p_old)
         return np.concatenate([f_u, g])
 

@@ -1,9 +1,16 @@
-"""Backward-Euler time stepping of an axial load history.
+"""Backward-Euler time stepping of an axial load history, Newton's method per step.
 
 A *load history* is a list of times t_1 < ... < t_n (s) with the total axial
 force F_i (N) at each; the state starts at rest (u = 0, p = 0, t_0 = 0).
 The paper's loading is a ramp 0 -> 500 N over 0.5 s; stimuli are taken at
 the peak (the last ramp step).
+
+Each step solves the :class:`~tcallus.poro.formulation.Formulation`'s
+R(x) = 0 by Newton's method (:func:`newton_step`): K_T dx = R(x_k) with the
+linear solver, which sets up again only when the tangent's key changes (a
+constant tangent: one factorisation per day), until the residual test of
+:class:`NewtonOptions` holds. The iterations per step are reported in the
+:class:`RampResult`.
 """
 from __future__ import annotations
 
@@ -15,9 +22,12 @@ from typing import Callable
 import numpy as np
 
 from ..grid import AxisymGrid
+from ..linsolve.base import LinearSolver, SolverError
+from ..linsolve.registry import make_solver
 from .assembly import ElementMaterials, PoroSystem
 from .dofs import BoundaryConditions, traction_load_vector
-from .solvers import StepSolver, make_solver
+from .formulation import Formulation
+from .small_strain import LinearSmallStrain
 
 log = logging.getLogger(__name__)
 
@@ -45,25 +55,124 @@ def ramp_history(peak_force: float, ramp_time: float, n_steps: int,
     return t, f
 
 
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Convergence test of the Newton iterations of a step.
+
+    Converged when |R_u| <= ``rtol`` s_u + ``atol_u`` and |R_p| <= ``rtol`` s_p
+    + ``atol_p`` (s: the size of the terms that balance in each block
+    equation, :class:`~tcallus.poro.formulation.Residual`; atol_u in N,
+    atol_p in mm^3) and, if ``increment_rtol`` is given, |dx| <=
+    ``increment_rtol`` |x|; at most ``max_iterations`` iterations, else
+    :class:`~tcallus.linsolve.base.SolverError`. A linear formulation passes
+    the residual test after its first iteration with every solver at its
+    default tolerance.
+    """
+
+    rtol: float = 1e-6
+    atol_u: float = 0.0
+    atol_p: float = 0.0
+    increment_rtol: float | None = None
+    max_iterations: int = 25
+
+    def __post_init__(self):
+        if not 0 < self.rtol < 1:
+            raise ValueError(f"newton rtol={self.rtol} must be in (0, 1)")
+        if self.atol_u < 0 or self.atol_p < 0:
+            raise ValueError("newton atol_u and atol_p must be >= 0")
+        if self.increment_rtol is not None and not self.increment_rtol > 0:
+            raise ValueError(f"newton increment_rtol={self.increment_rtol} must be > 0")
+        if self.max_iterations < 1:
+            raise ValueError(f"newton max_iterations={self.max_iterations} must be >= 1")
+
+
+@dataclass
+class StepReport:
+    """One step's Newton iterations, linear-solver iterations (summed) and
+    final block-relative residual max(|R_u| / s_u, |R_p| / s_p)."""
+
+    newton_iterations: int
+    linear_iterations: int
+    residual: float
+
+
+def _block_norms(res, n_u: int) -> tuple[float, float]:
+    ru = float(np.linalg.norm(res.r[:n_u]))
+    rp = float(np.linalg.norm(res.r[n_u:]))
+    return ru, rp
+
+
+def newton_step(formulation: Formulation, solver: LinearSolver, x_n: np.ndarray, dt: float,
+                force: float, guess: np.ndarray, options: NewtonOptions = NewtonOptions(),
+                ) -> tuple[np.ndarray, StepReport]:
+    """Solve one step R(x; x_n, force) = 0 (``dt`` in s, ``force`` in N) from the
+    formulation's initial iterate; ``guess`` (the extrapolated state) seeds it and
+    the first linear solve. Returns the converged x and its report.
+
+    The solver is prepared with the tangent at every iteration; it sets up again
+    only when the tangent's key changed. A zero start (``initial_iterate`` is
+    None) takes R(0) and 0 + dx = dx without arithmetic, so a linear
+    formulation's first iterate is bit for bit the linear solve of the step.
+    """
+    formulation.begin_step(x_n, dt, force)
+    x = formulation.initial_iterate(x_n, guess)
+    n_u = formulation.n_u
+    res = formulation.residual(x)
+    linear_its = 0
+    rel = float("inf")
+    for k in range(1, options.max_iterations + 1):
+        solver.prepare(formulation.tangent(x))
+        dx_guess = guess if x is None else guess - x if k == 1 else None
+        dx = solver.solve(res.r, dx_guess)
+        linear_its += int(getattr(solver, "last_iterations", 0))
+        x = dx if x is None else x + dx
+        res = formulation.residual(x)
+        ru, rp = _block_norms(res, n_u)
+        ok = (ru <= options.rtol * res.scale_u + options.atol_u
+              and rp <= options.rtol * res.scale_p + options.atol_p)
+        if ok and options.increment_rtol is not None:
+            ok = np.linalg.norm(dx) <= options.increment_rtol * np.linalg.norm(x)
+        rel = max(ru / res.scale_u if res.scale_u > 0 else ru,
+                  rp / res.scale_p if res.scale_p > 0 else rp)
+        log.debug("newton %d: relative residual %.3e", k, rel)
+        if ok:
+            formulation.end_step(x)
+            return x, StepReport(k, linear_its, rel)
+    raise SolverError(f"Newton: no convergence in {options.max_iterations} iterations "
+                      f"(relative residual {rel:.2e} > rtol {options.rtol:.1e})")
+
+
 @dataclass
 class RampResult:
     x: np.ndarray            # final state vector [u | p]
     times: np.ndarray
     records: list = field(default_factory=list)
-    iterations: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)          # linear-solver iterations per step
+    newton_iterations: list = field(default_factory=list)   # Newton iterations per step
+    residuals: list = field(default_factory=list)           # final relative residual per step
     seconds: float = 0.0
 
 
 class PoroelasticModel:
-    """Grid + boundary conditions + materials + a step solver."""
+    """Grid + boundary conditions + materials + a formulation + a linear solver.
+
+    ``solver``: a :class:`~tcallus.linsolve.base.LinearSolver` or a name of the
+    registry (with ``solver_options``); ``formulation``: a callable
+    (system, unit load vector) -> :class:`Formulation` (default: the linear
+    small-strain one); ``newton``: the convergence test of each step.
+    """
 
     def __init__(self, grid: AxisymGrid, bc: BoundaryConditions, materials: ElementMaterials,
-                 solver: str | StepSolver = "direct", stab_factor: float = 0.25, **solver_options):
+                 solver: str | LinearSolver = "direct", stab_factor: float = 0.25,
+                 formulation: Callable[[PoroSystem, np.ndarray], Formulation] = LinearSmallStrain,
+                 newton: NewtonOptions = NewtonOptions(), **solver_options):
         self.grid = grid
         self.system = PoroSystem(grid, bc, stab_factor=stab_factor)
         self.system.set_materials(materials)
         self.solver = make_solver(solver, **solver_options) if isinstance(solver, str) else solver
         self._unit_load = traction_load_vector(grid, bc, self.system.dofs, 1.0)
+        self.formulation = formulation(self.system, self._unit_load)
+        self.newton = newton
 
     def set_materials(self, materials: ElementMaterials) -> None:
         self.system.set_materials(materials)
@@ -76,8 +185,7 @@ class PoroelasticModel:
             raise ValueError("load history: times and forces must be 1-D arrays of equal length")
         if np.any(np.diff(np.concatenate([[0.0], times])) <= 0):
             raise ValueError("load history: times must be increasing and > 0")
-        sysm = self.system
-        x = np.zeros(sysm.n) if x_init is None else x_init.copy()
+        x = np.zeros(self.formulation.n) if x_init is None else x_init.copy()
         x_prev = None
         dt_prev = None
         t_old = 0.0
@@ -85,17 +193,21 @@ class PoroelasticModel:
         t0 = time.perf_counter()
         for t, F in zip(times, forces):
             dt = t - t_old
-            self.solver.prepare(sysm, dt)
-            rhs = sysm.rhs(F * self._unit_load, x)
             guess = x if x_prev is None else x + (x - x_prev) * (dt / dt_prev)
-            x_new = self.solver.solve(rhs, guess)
+            x_new, rep = newton_step(self.formulation, self.solver, x, dt, F, guess, self.newton)
             x_prev, x, dt_prev, t_old = x, x_new, dt, t
-            res.iterations.append(getattr(self.solver, "last_iterations", 0))
+            res.iterations.append(rep.linear_iterations)
+            res.newton_iterations.append(rep.newton_iterations)
+            res.residuals.append(rep.residual)
             if record is not None:
                 res.records.append(record(t, x))
         res.x = x
         res.seconds = time.perf_counter() - t0
         return res
+
+    def stimuli(self, x: np.ndarray, velocity: str = "interstitial") -> dict[str, np.ndarray]:
+        """Per-element stimuli of the state ``x`` (see :meth:`Formulation.stimuli`)."""
+        return self.formulation.stimuli(x, velocity)
 
     # convenience ------------------------------------------------------------
     def nodal(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

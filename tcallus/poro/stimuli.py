@@ -37,8 +37,7 @@ def compute_stimuli(system, x: np.ndarray, velocity: str = "interstitial") -> di
     act = system.grid.active.ravel()
     inter = np.zeros_like(darcy)
     inter[act] = darcy[act] / m.porosity[act]
-    lam = m.E * m.nu / ((1 + m.nu) * (1 - 2 * m.nu))
-    mu = m.E / (2 * (1 + m.nu))
+    lam, mu = m.lame()
     ev = err + ezz + ett
     hyd = np.where(act, (3 * lam + 2 * mu) * ev / 3.0 - m.alpha * p, 0.0)
     return {

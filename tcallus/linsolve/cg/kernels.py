@@ -5,7 +5,10 @@ Two variants with the same arithmetic:
 * ``pcg_fused``: the whole iteration loop in one kernel launch with
   serialised inner loops. On this project's CPUs serial loops beat the
   2-thread pool per element and the launch cost (~0.1-0.2 ms per parallel
-  kernel) disappears (see shared/notes/taichi-performance.md).
+  kernel) disappears (measured on the 2-core development machine: a parallel
+  loop over the 2-thread pool costs ~0.1 ms, a Python-scope kernel call
+  13-20 us; a CG with fused passes ran ~3x faster than scipy's CG with the
+  same preconditioner on a 1024^2 Poisson problem).
 * ``spmv_dot`` / ``update_residual`` / ``update_direction``: one parallel
   kernel per pass, driven from Python; this is the variant for GPU backends.
 """

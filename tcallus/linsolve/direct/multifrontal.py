@@ -32,11 +32,11 @@ signed Cholesky stores one packed triangle and runs its dense work in BLAS-3
 (measured on the callus, bench/solver.py: half the factor memory, a day of
 factorisation + 10 solves 1.4x / 1.9x faster at L2 / L3). The BLAS and LAPACK
 calls go through scipy's Cython pointers without the GIL
-(:mod:`tcallus.poro._lapack`), so independent subtrees can be eliminated on
+(:mod:`tcallus.linsolve.direct._lapack`), so independent subtrees can be eliminated on
 several threads; BLAS itself runs single-threaded (threadpoolctl). Threads
 gained ~1.0-1.2x on the factorisation on the 2-core machine (the per-front
 Python work holds the GIL); worker processes (``team``,
-:mod:`tcallus.poro.mf_team`) gain 1.6x and are what the direct solver uses.
+:mod:`tcallus.linsolve.direct.mf_team`) gain 1.6x and are what the direct solver uses.
 """
 from __future__ import annotations
 
@@ -48,6 +48,7 @@ import numpy as np
 from scipy.linalg import blas
 
 from . import _lapack as lp
+from .ordering import box_tree, node_grid_2d
 
 log = logging.getLogger(__name__)
 
@@ -74,36 +75,6 @@ class Front:
 
 
 # ------------------------------------------------------------------- symbolic
-def _box_tree(n_i: int, n_j: int, leaf: int):
-    """Geometric nested dissection of an n_i x n_j node grid as a tree.
-
-    Returns fronts in postorder as (node indices (flat i * n_j + j), child
-    front ids): a box of at most ``leaf`` nodes is a leaf front; a larger box
-    is split by the middle line of nodes across its longer side (the
-    separator front) into two boxes, ordered first.
-    """
-    fronts: list[tuple[np.ndarray, list[int]]] = []
-
-    def build(i0, i1, j0, j1) -> int:
-        if (i1 - i0) * (j1 - j0) <= leaf or (i1 - i0 < 3 and j1 - j0 < 3):
-            ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1), indexing="ij")
-            fronts.append(((ii * n_j + jj).ravel(), []))
-            return len(fronts) - 1
-        if i1 - i0 >= j1 - j0:
-            m = (i0 + i1) // 2
-            kids = [build(i0, m, j0, j1), build(m + 1, i1, j0, j1)]
-            nodes = m * n_j + np.arange(j0, j1)
-        else:
-            m = (j0 + j1) // 2
-            kids = [build(i0, i1, j0, m), build(i0, i1, m + 1, j1)]
-            nodes = np.arange(i0, i1) * n_j + m
-        fronts.append((nodes, [k for k in kids if k >= 0]))
-        return len(fronts) - 1
-
-    build(0, n_i, 0, n_j)
-    return fronts
-
-
 def _runs(m: np.ndarray) -> list[tuple[int, int, int]]:
     """Contiguous runs of an increasing index map: (source start, target start, length)."""
     if m.size == 0:
@@ -137,22 +108,25 @@ def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
 class Symbolic:
     """The front tree of one (grid, dof map) and one matrix pattern."""
 
-    def __init__(self, grid, dofs, pattern, leaf: int = 48):
-        n_i, n_j = grid.nr + 1, grid.nz + 1
-        n = dofs.n
+    def __init__(self, hints, n_u: int, pattern, leaf: int = 48):
+        """``hints``: the step system's :class:`~tcallus.linsolve.base.GridHints`
+        (a 2-D node grid); ``n_u``: the displacement unknowns, eliminated
+        first in each front; ``pattern``: the step matrix (CSR)."""
+        n_i, n_j = node_grid_2d(hints)
+        n = pattern.shape[0]
         indptr = pattern.indptr.astype(np.int64)
         indices = pattern.indices.astype(np.int64)
         self.n = n
-        self.n_u = dofs.n_u
-        # references, not copies: PoroSystem.matrix() hands out the same pattern
+        self.n_u = n_u
+        # references, not copies: the step systems of one structure hand out the same pattern
         # arrays every day, so matches() is mostly an identity check
         self.indptr, self.indices = pattern.indptr, pattern.indices
 
-        boxes = _box_tree(n_i, n_j, leaf)
+        boxes = box_tree(n_i, n_j, leaf)
         # the unknowns of each box's nodes; an unknown of several nodes (the
         # rigid-platen u_z) goes to the root so that every front touching it
         # passes it upwards
-        comp = np.stack([dofs.ur, dofs.uz, dofs.p], axis=1)
+        comp = hints.node_dofs
         count = np.bincount(comp[comp >= 0], minlength=n)
         shared = np.flatnonzero(count > 1)
         raw = []
@@ -183,7 +157,7 @@ class Symbolic:
         nxt = 0
         owns = []
         for d, _ in fronts_src:
-            d = np.concatenate([np.sort(d[d < dofs.n_u]), np.sort(d[d >= dofs.n_u])])
+            d = np.concatenate([np.sort(d[d < n_u]), np.sort(d[d >= n_u])])
             pos[d] = np.arange(nxt, nxt + d.size)
             nxt += d.size
             owns.append(d)
@@ -219,7 +193,7 @@ class Symbolic:
             if nf * nf >= 2 ** 31:
                 raise ValueError(f"multifrontal: a front of {nf} unknowns is too large")
             self.fronts.append(Front(
-                own=own, n_own_u=int(np.count_nonzero(own < dofs.n_u)), bnd=bnd,
+                own=own, n_own_u=int(np.count_nonzero(own < n_u)), bnd=bnd,
                 children=list(kids), ptr=p.astype(np.int32),
                 flat=(hi + lo * nf).astype(np.int32),
                 runs=[_runs(m) for m in cmap]))
@@ -227,7 +201,7 @@ class Symbolic:
         if self.fronts[-1].bnd.size:
             raise RuntimeError("multifrontal: the root front has a boundary")  # pragma: no cover
         self.sign = np.ones(n)
-        self.sign[dofs.n_u:] = -1.0
+        self.sign[n_u:] = -1.0
         # the solves work in elimination order: own unknowns are a slice there
         self.order = order
         self.sign_pos = self.sign[self.order]
@@ -257,10 +231,6 @@ class Symbolic:
     def factor_entries(self) -> int:
         """Stored factor entries (packed own triangle + bnd x own per front)."""
         return int(self.factor_offset[-1])
-
-    @property
-    def max_front(self) -> int:
-        return max(f.size for f in self.fronts)
 
 
 
@@ -359,8 +329,8 @@ class MultifrontalFactor:
 
     def _eliminate(self, fid: int, data: np.ndarray, updates: dict) -> None:
         fr = self.symbolic.fronts[fid]
-        s, nu = fr.own.size, fr.n_own_u
-        npp = s - nu
+        s, n_u = fr.own.size, fr.n_own_u
+        npp = s - n_u
         nf = fr.size
         b = nf - s
         F = np.zeros((nf, nf), order="F")
@@ -373,13 +343,13 @@ class MultifrontalFactor:
                     F[pa:pa + la, pb:pb + lb] += U[ca:ca + la, cb:cb + lb]
         # signed Cholesky of the own block: displacements, then minus the
         # pressure Schur complement
-        info = lp.potrf_lower(F, 0, nu)
+        info = lp.potrf_lower(F, 0, n_u)
         if info == 0 and npp:
-            lp.trsm_right_lower_t(F, 0, nu, (nu, 0), npp)        # X^T = F_pu Lu^-T
-            lp.syrk_lower(F, nu, npp, (nu, 0), nu, 1.0, -1.0)    # X^T X - F_pp
-            info = lp.potrf_lower(F, nu, npp)
+            lp.trsm_right_lower_t(F, 0, n_u, (n_u, 0), npp)        # X^T = F_pu Lu^-T
+            lp.syrk_lower(F, n_u, npp, (n_u, 0), n_u, 1.0, -1.0)    # X^T X - F_pp
+            info = lp.potrf_lower(F, n_u, npp)
             if info:
-                info += nu
+                info += n_u
         if info:
             raise FactorisationError(
                 f"front {fid} ({s} unknowns): leading minor {info} not definite "
@@ -389,12 +359,12 @@ class MultifrontalFactor:
         M[:] = Fr[_packed_lower(s, nf)]  # column-major packed lower ('L' of dtpsv)
         if b:
             lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
-            lp.syrk_lower(F, s, b, (s, 0), nu, -1.0, 1.0)         # F22 - G_u G_u^T
-            lp.syrk_lower(F, s, b, (s, nu), npp, 1.0, 1.0)        #     + G_p G_p^T
+            lp.syrk_lower(F, s, b, (s, 0), n_u, -1.0, 1.0)         # F22 - G_u G_u^T
+            lp.syrk_lower(F, s, b, (s, n_u), npp, 1.0, 1.0)        #     + G_p G_p^T
             o += s * (s + 1) // 2
             L21 = self.buf[o:o + b * s].reshape((b, s), order="F")
-            L21[:, :nu] = F[s:, :nu]
-            np.negative(F[s:, nu:s], out=L21[:, nu:])             # L21 = G J
+            L21[:, :n_u] = F[s:, :n_u]
+            np.negative(F[s:, n_u:s], out=L21[:, n_u:])             # L21 = G J
             self.L21[fid] = L21
             # a copy, so that the front (nf^2) is freed now rather than when
             # the parent takes the update (b^2): it bounds the pending memory

@@ -170,7 +170,7 @@ def _views(fac, sym, buf: np.ndarray) -> None:
 
 
 def _serve() -> None:  # pragma: no cover - runs in the worker process
-    """Worker process entry (``python -c "from tcallus.poro.mf_team import _serve; _serve()"``):
+    """Worker process entry (``python -c "from tcallus.linsolve.direct.mf_team import _serve; _serve()"``):
     connect back to the main process, then serve its commands."""
     import signal
     from multiprocessing.connection import Client
@@ -305,7 +305,7 @@ class SubtreeTeam:
                            os.environ.get("PYTHONPATH")] if p]))
             for k in range(1, self.n_procs):
                 p = subprocess.Popen(
-                    [sys.executable, "-c", "from tcallus.poro.mf_team import _serve; _serve()"],
+                    [sys.executable, "-c", "from tcallus.linsolve.direct.mf_team import _serve; _serve()"],
                     env=env, stdin=subprocess.DEVNULL)
                 self.procs.append(p)
                 conn = self._accept(listener, p, k, timeout_s)

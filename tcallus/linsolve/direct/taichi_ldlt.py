@@ -1,6 +1,6 @@
 """Sparse LDL^T of the step matrix with Taichi's (Eigen) direct solver.
 
-The step matrix of a backward-Euler step (:meth:`PoroSystem.matrix`)::
+The step matrix of a backward-Euler step (:meth:`~tcallus.linsolve.base.StepSystem.matrix`)::
 
     A = [ K      -Q ]     K SPD (displacement), C = dt H + L + M PSD (pressure)
         [ -Q^T   -C ]
@@ -21,15 +21,16 @@ therefore checked by its componentwise (Oettli-Prager) backward error
 ``max_i |b - A x|_i / (|A| |x| + |b|)_i`` and improved by iterative
 refinement with the same factor while that error is above ``refine_tol``; a
 solution whose backward error stays above ``fail_tol`` raises
-:class:`~tcallus.poro.solvers.SolverError`.
+:class:`~tcallus.linsolve.base.SolverError`.
 
-The factor is computed once per (materials, dt) (the base class caches by
-key) and reused for every ramp step of the day. The Taichi sparse matrix is
+The factor is computed once per step system (the base class caches by
+its key) and reused for every ramp step of the day. The Taichi sparse matrix is
 filled from the lower triangle of the assembled blocks (COO ndarrays) by one
 kernel into a ``ti.linalg.SparseMatrixBuilder``; Eigen sums duplicates.
 
 CPU only: Taichi's CUDA sparse matrices and solvers are f32, too coarse for
-this system (see shared/notes/poroelastic-numerics.md, units and precision).
+this system (its blocks span many orders of magnitude: displacements ~1e-3 mm
+against pressures ~1 MPa, permeabilities 1e-5..1e-1 mm^4/(N s)).
 
 Measured on the callus model (bench/solver.py, heterogeneous day-0 materials,
 dt = 0.05 s, 2-vCPU machine): accuracy against scipy splu + iterative
@@ -56,7 +57,7 @@ import numpy as np
 import scipy.sparse as sp
 import taichi as ti
 
-from .solvers import SolverError, StepSolver
+from ..base import LinearSolver, SolverError
 
 log = logging.getLogger(__name__)
 
@@ -73,26 +74,26 @@ def _fill_triplets(builder: ti.types.sparse_matrix_builder(), rows: I32_1D, cols
         builder[rows[k], cols[k]] += vals[k]
 
 
-def lower_triangle_coo(system, dt: float) -> sp.coo_matrix:
+def lower_triangle_coo(system) -> sp.coo_matrix:
     """Lower triangle of the step matrix, straight from the blocks.
 
     Unknowns are ordered [u | p], so the lower triangle is tril(K), the
     whole -Q^T block and tril(-C).
     """
-    nu_ = system.dofs.n_u
+    n_u = system.n_u
     n = system.n
     K = sp.tril(system.K, format="coo")
     QT = system.Q.T.tocoo()
-    C = sp.tril(system.pp_block(dt), format="coo")
-    rows = np.concatenate([K.row, QT.row + nu_, C.row + nu_])
-    cols = np.concatenate([K.col, QT.col, C.col + nu_])
+    C = sp.tril(system.C, format="coo")
+    rows = np.concatenate([K.row, QT.row + n_u, C.row + n_u])
+    cols = np.concatenate([K.col, QT.col, C.col + n_u])
     vals = np.concatenate([K.data, -QT.data, -C.data])
     return sp.coo_matrix((vals, (rows, cols)), shape=(n, n))
 
 
-class TaichiLDLTSolver(StepSolver):
+class TaichiLDLTSolver(LinearSolver):
     """LDL^T (Eigen SimplicialLDLT via ``ti.linalg.SparseSolver``) of the full
-    step matrix, factorised once per (materials, dt).
+    step matrix, factorised once per step system.
 
     The fill-reducing ordering is Eigen's AMD (Taichi also offers COLAMD: on
     the level-0 callus its factorisation took 30 s against 0.07 s, so it is
@@ -129,9 +130,10 @@ class TaichiLDLTSolver(StepSolver):
         self.last_refinements = 0
         self.stats["refinements"] = 0
 
-    def _setup(self, system, dt):
-        from ..runtime import current_arch
+    def _setup(self, system):
+        from ...runtime import current_arch
 
+        dt = system.dt
         arch = current_arch()
         if arch not in (None, "cpu"):
             raise SolverError(f"taichi-ldlt: needs the CPU backend (arch={arch!r}); Taichi's "
@@ -139,7 +141,7 @@ class TaichiLDLTSolver(StepSolver):
                               "Use solver='direct'")
         self._solver = None  # free the previous factor before making a new one
         t0 = time.perf_counter()
-        low = lower_triangle_coo(system, dt)
+        low = lower_triangle_coo(system)
         n = system.n
         m = low.nnz
         rows = ti.ndarray(ti.i32, m)
@@ -149,7 +151,7 @@ class TaichiLDLTSolver(StepSolver):
         cols.from_numpy(low.col.astype(np.int32))
         vals.from_numpy(np.ascontiguousarray(low.data, dtype=np.float64))
         # full matrix (scipy CSR) for the residual checks; |A| for the backward error
-        A = system.matrix(dt).tocsr()
+        A = system.matrix().tocsr()
         self._A = A
         self._absA = abs(A)
         t1 = time.perf_counter()

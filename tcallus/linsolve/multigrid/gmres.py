@@ -1,6 +1,6 @@
 """Geometric multigrid on the structured grid and the preconditioned GMRES step solver.
 
-The step matrix of one backward-Euler step (:meth:`PoroSystem.matrix`)::
+The step matrix of one backward-Euler step (:class:`~tcallus.linsolve.base.StepSystem`)::
 
     A = [ K      -Q ]      K: displacement block (SPD), C = dt H + L + M (PSD)
         [ -Q^T   -C ]
@@ -11,8 +11,9 @@ triangular preconditioner::
     P = [ K   -Q  ]      P^-1 r:  y_p = -S^-1 r_p,  y_u = K^-1 (r_u + Q y_p)
         [ 0   -S^ ]
 
-where S^ = C + M_p / K_dr (lumped r-weighted mass over the drained bulk
-modulus K_dr = lam + 2 mu / 3) approximates the pressure Schur complement
+where S^ = C + diag(schur_mass) (for the poroelastic core: the lumped
+r-weighted mass over the drained bulk modulus K_dr = lam + 2 mu / 3, supplied
+with the step system) approximates the pressure Schur complement
 C + Q^T K^-1 Q robustly in the material parameters, and K^-1 and S^-1 are
 each one V-cycle of geometric multigrid:
 
@@ -34,11 +35,11 @@ each one V-cycle of geometric multigrid:
 
 The level matrices are stored with f32 values (they only define the
 preconditioner; all arithmetic is f64); the step matrix blocks used for the
-residual are f64. Everything that depends on the materials (Galerkin
-products, smoother bounds, coarse inverses) is set up once per (materials,
-dt), i.e. once per day, and reused for all ramp steps. The V-cycles, matrix
+residual are f64. Everything that depends on the matrix values (Galerkin
+products, smoother bounds, coarse inverses) is set up once per step system
+(version, dt), i.e. once per day, and reused for all ramp steps. The V-cycles, matrix
 products and the Arnoldi process run as Taichi kernels
-(:mod:`tcallus.poro.mg_kernels`): on the CPU one fused kernel launch per
+(:mod:`tcallus.linsolve.multigrid.kernels`): on the CPU one fused kernel launch per
 GMRES solve, on GPU backends one parallel kernel per pass.
 
 Convergence is block-wise: |r_u| <= rtol s_u and |r_p| <= rtol s_p with s the
@@ -74,281 +75,13 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import taichi as ti
 
-from . import mg_kernels as kern
-from .solvers import DirectSolver, SolverError, StepSolver
+from ..base import LinearSolver, SolverError
+from . import kernels as kern
+from .hierarchy import Hierarchy, p_node_maps, prolongations, u_node_maps
 
 log = logging.getLogger(__name__)
 
 WARM_STARTS = ("project", "given", "zero")
-
-
-# ------------------------------------------------------------ prolongations
-def coarsen_axis(x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
-    """Coarse node indices (every other node, the last one kept) of an axis with
-    coordinates ``x`` and the 1-D linear interpolation (len(x) x n_coarse)."""
-    n = x.size
-    keep = np.arange(0, n, 2)
-    if keep[-1] != n - 1:
-        keep = np.append(keep, n - 1)
-    pos = np.full(n, -1, dtype=np.int64)
-    pos[keep] = np.arange(keep.size)
-    mid = np.flatnonzero(pos < 0)  # always between two kept nodes i - 1, i + 1
-    wa = (x[mid + 1] - x[mid]) / (x[mid + 1] - x[mid - 1])
-    rows = np.concatenate([keep, mid, mid])
-    cols = np.concatenate([pos[keep], pos[mid - 1], pos[mid + 1]])
-    vals = np.concatenate([np.ones(keep.size), wa, 1.0 - wa])
-    return keep, sp.csr_matrix((vals, (rows, cols)), shape=(n, keep.size))
-
-
-def _identity_axis(x):
-    return np.arange(x.size), sp.identity(x.size, format="csr")
-
-
-def coarsen_level(r: np.ndarray, z: np.ndarray, maps: list[np.ndarray], tied: int = -1):
-    """Prolongation from the next coarser node grid to one level.
-
-    ``maps``: per component, the unknown index of each node (flat ``i * nz + j``
-    over the (len(r), len(z)) node grid): >= 0 free, -1 prescribed zero, -2 no
-    unknown (void). ``tied``: the index of the rigid-platen unknown shared by
-    several nodes (-1: none). Returns ``P`` (n_fine x n_coarse, CSR) and the
-    coarse ``(r, z, maps, tied)``.
-    """
-    kr, Pr = coarsen_axis(r) if r.size > 3 else _identity_axis(r)
-    kz, Pz = coarsen_axis(z) if z.size > 3 else _identity_axis(z)
-    Pn = sp.kron(Pr, Pz, format="coo")  # node interpolation
-    ncn = kr.size * kz.size
-    coincident = (kr[:, None] * z.size + kz[None, :]).ravel()  # fine node at each coarse node
-    ncomp = len(maps)
-    state = np.full((ncn, ncomp), -2, dtype=np.int64)  # 0 free, -1 fixed, -3 tied, -2 none
-    for c, m in enumerate(maps):
-        touched = np.zeros(ncn, dtype=bool)
-        touched[Pn.col[m[Pn.row] >= 0]] = True
-        fc = m[coincident]
-        st = np.where(touched, 0, -2)
-        st[fc == -1] = -1
-        if tied >= 0:
-            st[fc == tied] = -3
-        state[:, c] = st
-    flat = state.ravel()  # node-major: (node, component) interleaved like the fine dofs
-    idx = np.full(flat.size, -2, dtype=np.int64)
-    free = flat == 0
-    idx[free] = np.arange(int(free.sum()))
-    n_c = int(free.sum())
-    tied_c = -1
-    if (flat == -3).any():
-        tied_c = n_c
-        idx[flat == -3] = tied_c
-        n_c += 1
-    idx[flat == -1] = -1
-    idx = idx.reshape(ncn, ncomp)
-    cmaps = [idx[:, c].copy() for c in range(ncomp)]
-    n_f = 1 + max(int(m.max()) for m in maps)
-    rows, cols, vals = [], [], []
-    for c, m in enumerate(maps):
-        f = m[Pn.row]
-        d = cmaps[c][Pn.col]
-        ok = (f >= 0) & (d >= 0)
-        if tied >= 0:
-            ok &= f != tied
-        rows.append(f[ok])
-        cols.append(d[ok])
-        vals.append(Pn.data[ok])
-    if tied >= 0:
-        rows.append(np.array([tied]))
-        cols.append(np.array([tied_c]))
-        vals.append(np.array([1.0]))
-    P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(n_f, n_c))
-    P.sum_duplicates()
-    return P, (r[kr], z[kz], cmaps, tied_c)
-
-
-def u_node_maps(grid, dofs) -> tuple[list[np.ndarray], int]:
-    """Per-component node maps of the displacement unknowns (see :func:`coarsen_level`)."""
-    act = grid.active_nodes().ravel()
-    maps = []
-    for m in (dofs.ur, dofs.uz):
-        mm = m.copy()
-        mm[~act] = -2
-        maps.append(mm)
-    return maps, int(dofs.load_dof)
-
-
-def p_node_maps(grid, dofs) -> list[np.ndarray]:
-    """Node map of the pressure unknowns, numbered from 0 within the p block."""
-    act = grid.active_nodes().ravel()
-    m = dofs.p.copy()
-    m[m >= 0] -= dofs.n_u
-    m[~act] = -2
-    return [m]
-
-
-def prolongations(r, z, maps, tied=-1, coarse_size: int = 400, max_levels: int = 16,
-                  ) -> list[sp.csr_matrix]:
-    """The prolongations of a hierarchy, fine to coarse, until at most
-    ``coarse_size`` unknowns (or the grid cannot be coarsened further)."""
-    Ps = []
-    n = 1 + max(int(m.max()) for m in maps)
-    while n > coarse_size and len(Ps) + 1 < max_levels and (r.size > 3 or z.size > 3):
-        P, (r, z, maps, tied) = coarsen_level(r, z, maps, tied)
-        if P.shape[1] >= 0.9 * n:  # no real coarsening left
-            break
-        Ps.append(P)
-        n = P.shape[1]
-    return Ps
-
-
-def galerkin(A: sp.spmatrix, Ps: list[sp.csr_matrix]) -> list[sp.csr_matrix]:
-    """Level operators A_0 = A, A_{l+1} = P_l^T A_l P_l."""
-    As = [sp.csr_matrix(A)]
-    for P in Ps:
-        As.append((P.T @ (As[-1] @ P)).tocsr())
-    for M in As:
-        M.sort_indices()
-    return As
-
-
-def lanczos_lmax(A: sp.spmatrix, dinv: np.ndarray, steps: int = 12, seed: int = 0) -> float:
-    """Largest eigenvalue of D^-1 A (Lanczos on D^-1/2 A D^-1/2, deterministic start)."""
-    n = A.shape[0]
-    if n <= 2 * steps:
-        s = np.sqrt(dinv)
-        return float(np.linalg.eigvalsh((A.toarray() * s[:, None]) * s[None, :])[-1])
-    s = np.sqrt(dinv)
-    v = np.random.default_rng(seed).standard_normal(n)
-    v /= np.linalg.norm(v)
-    v_old = np.zeros(n)
-    alpha, beta = [], []
-    b = 0.0
-    for _ in range(steps):
-        w = s * (A @ (s * v)) - b * v_old
-        a = float(w @ v)
-        w -= a * v
-        alpha.append(a)
-        b = float(np.linalg.norm(w))
-        if b <= 1e-14 * abs(a):
-            break
-        beta.append(b)
-        v_old, v = v, w / b
-    k = len(alpha)
-    T = np.diag(alpha) + np.diag(beta[:k - 1], 1) + np.diag(beta[:k - 1], -1)
-    return float(np.linalg.eigvalsh(T)[-1])
-
-
-def dense_inverse(A: sp.spmatrix) -> np.ndarray:
-    """Inverse of the (small, SPD) coarsest operator."""
-    Ad = A.toarray()
-    try:
-        c = sla.cho_factor(Ad)
-        return sla.cho_solve(c, np.eye(Ad.shape[0]))
-    except np.linalg.LinAlgError:
-        log.warning("multigrid: coarsest operator (%d unknowns) is not positive definite; "
-                    "using its pseudo-inverse", Ad.shape[0])
-        return np.linalg.pinv(Ad)
-
-
-class Hierarchy:
-    """Level operators of one SPD block and their smoother data (numpy side)."""
-
-    def __init__(self, A: sp.spmatrix, Ps: list[sp.csr_matrix], cycle: tuple[int, int] = (2, 2),
-                 ratio: float = 20.0, lanczos_steps: int = 12):
-        self.Ps = Ps
-        self.Rs = [P.T.tocsr() for P in Ps]
-        for M in self.Rs:
-            M.sort_indices()
-        self.As = galerkin(A, Ps)
-        self.dinv = []
-        for M in self.As:
-            d = M.diagonal()
-            if not np.all(d > 0):
-                raise SolverError("multigrid: a level operator has a non-positive diagonal "
-                                  "(the block is not positive definite)")
-            self.dinv.append(1.0 / d)
-        self.pre, self.post = (int(c) for c in cycle)
-        self.ratio = float(ratio)
-        self.lmax = [1.1 * lanczos_lmax(M, d, lanczos_steps) for M, d in
-                     zip(self.As[:-1], self.dinv[:-1])]
-        self.cinv = dense_inverse(self.As[-1])
-        self.sizes = [M.shape[0] for M in self.As]
-        self.nnz = [M.nnz for M in self.As]
-
-    def release(self) -> None:
-        """Drop the scipy level matrices once they live in an :class:`MGStore`
-        (the reference V-cycle then no longer works)."""
-        self.As = self.Rs = None
-
-    def cheb(self, level: int) -> tuple[float, float]:
-        """(theta, delta): centre and half-width of the Chebyshev interval."""
-        if level >= len(self.lmax):
-            return 1.0, 0.5
-        hi = self.lmax[level]
-        lo = hi / self.ratio
-        return 0.5 * (hi + lo), 0.5 * (hi - lo)
-
-    # reference implementation (numpy / scipy): the kernels must match it
-    def reference(self, rounded: bool = True) -> "Hierarchy":
-        """A copy whose level matrices are rounded to f32 like the kernels' store
-        (``rounded``), for :meth:`vcycle`."""
-        import copy
-
-        h = copy.copy(self)
-        if rounded:
-            r = lambda M: M.astype(np.float32).astype(np.float64)
-            h.As, h.Ps, h.Rs = [r(M) for M in self.As], [r(M) for M in self.Ps], \
-                [r(M) for M in self.Rs]
-        return h
-
-    def smooth(self, level: int, x: np.ndarray | None, b: np.ndarray, degree: int) -> np.ndarray:
-        """``degree`` Chebyshev steps from x (None: zero)."""
-        if degree == 0:
-            return np.zeros_like(b) if x is None else x
-        A, d = self.As[level], self.dinv[level]
-        theta, delta = self.cheb(level)
-        sigma = theta / delta
-        rho = 1.0 / sigma
-        r = d * (b if x is None else b - A @ x)
-        dd = r / theta
-        x = dd.copy() if x is None else x + dd
-        for _ in range(degree - 1):
-            rho_new = 1.0 / (2.0 * sigma - rho)
-            r = r - d * (A @ dd)
-            dd = rho_new * rho * dd + 2.0 * rho_new / delta * r
-            x = x + dd
-            rho = rho_new
-        return x
-
-    def vcycle(self, b: np.ndarray, level: int = 0) -> np.ndarray:
-        """One V-cycle (self.pre, self.post) for A_level x = b."""
-        if level == len(self.As) - 1:
-            return self.cinv @ b
-        x = self.smooth(level, None, b, self.pre)
-        r = b - self.As[level] @ x
-        x = x + self.Ps[level] @ self.vcycle(self.Rs[level] @ r, level + 1)
-        return self.smooth(level, x, b, self.post)
-
-
-SCHUR_MODULI = {"bulk": lambda lam, mu: lam + 2 * mu / 3, "plane": lambda lam, mu: lam + mu,
-                "aggregate": lambda lam, mu: lam + 2 * mu}
-
-
-def schur_approximation(system, dt: float, modulus: str = "bulk",
-                        scale: float = 1.0) -> sp.csr_matrix:
-    """S^ = C + M_p / K_dr: the pressure block plus the lumped r-weighted mass
-    over the drained bulk modulus K_dr = lam + 2 mu / 3 (times alpha^2)."""
-    g = system.grid
-    m = system.materials
-    lam = m.E * m.nu / ((1 + m.nu) * (1 - 2 * m.nu))
-    mu = m.E / (2 * (1 + m.nu))
-    act = g.active.ravel()
-    kdr = np.where(act, SCHUR_MODULI[modulus](lam, mu) / scale, 1.0)
-    w = np.zeros(act.size)
-    w[act] = g.element_volumes().ravel()[act] / 4.0 * m.alpha[act] ** 2 / kdr[act]
-    _, gp = system.dofs.element_dofs(g)
-    gpl = gp - system.dofs.n_u
-    ok = (gp >= 0) & act[:, None]
-    diag = np.zeros(system.dofs.n_p)
-    np.add.at(diag, gpl[ok], np.repeat(w[:, None], 4, axis=1)[ok])
-    return (system.pp_block(dt) + sp.diags(diag)).tocsr()
 
 
 # ----------------------------------------------------------- Taichi storage
@@ -358,7 +91,7 @@ HDR = kern.HDR
 class MGStore:
     """Level matrices, smoother data and level vectors of one or more
     hierarchies as the packed Taichi ndarrays ``iv, fv, W`` (layout:
-    :mod:`tcallus.poro.mg_kernels`). ``extra``: further CSR matrices by name
+    :mod:`tcallus.linsolve.multigrid.kernels`). ``extra``: further CSR matrices by name
     (Q, Q^T, C for the step matrix). Arrays are reallocated only when their
     sizes change (a new day keeps the patterns) and refilled otherwise.
     """
@@ -492,12 +225,13 @@ class MGStore:
 
 
 # ------------------------------------------------------------------ solver
-class MultigridGMRES(StepSolver):
+class MultigridGMRES(LinearSolver):
     """Restarted GMRES, right-preconditioned by the block upper triangular
-    multigrid preconditioner (module docstring); Taichi kernels. Cached per
-    (materials, dt) like every :class:`StepSolver`: the prolongations once
-    per grid, the displacement hierarchy once per materials, the pressure
-    hierarchy once per (materials, dt).
+    multigrid preconditioner (module docstring); Taichi kernels. Set up per
+    step system like every :class:`~tcallus.linsolve.base.LinearSolver`: the
+    prolongations once per structure (grid + boundary conditions), the
+    displacement hierarchy once per version (K), the pressure hierarchy once
+    per (version, dt).
 
     Options: ``rtol`` (block-relative residual, see :meth:`_solve`; the
     default 5e-8 kept the callus states within 1.6e-7 of the direct solve),
@@ -552,40 +286,45 @@ class MultigridGMRES(StepSolver):
         self.last_initial_residual = float("nan")
 
     # setup -------------------------------------------------------------
-    def _setup(self, system, dt):
-        from ..runtime import current_arch
+    def _setup(self, system):
+        from ...runtime import current_arch
 
         t0 = time.perf_counter()
         self._fused = self.fused if self.fused is not None else (current_arch() in (None, "cpu"))
-        g, dofs = system.grid, system.dofs
-        if self._P_key != id(system):  # grid + boundary conditions: fixed per system
-            maps, tied = u_node_maps(g, dofs)
-            self._Pu = prolongations(g.r_nodes, g.z_nodes, maps, tied, self.coarse_size)
-            self._Pp = prolongations(g.r_nodes, g.z_nodes, p_node_maps(g, dofs),
-                                     -1, self.coarse_size)
-            self._P_key = id(system)
+        if system.hints is None:
+            raise SolverError("mg-gmres: the step system has no grid hints (a structured "
+                              "node grid is needed for the prolongations)")
+        if self._P_key != system.structure:  # grid + boundary conditions: fixed per structure
+            hints = system.hints
+            if len(hints.shape) != 2:
+                raise SolverError(f"mg-gmres: a 2-D node grid is needed, got {hints.shape}")
+            r, z = hints.axes
+            maps, tied = u_node_maps(hints)
+            self._Pu = prolongations(r, z, maps, tied, self.coarse_size)
+            self._Pp = prolongations(r, z, p_node_maps(hints, system.n_u), -1, self.coarse_size)
+            self._P_key = system.structure
             self._Ku_key = None
         t1 = time.perf_counter()
-        ukey = (id(system), system.version)
+        ukey = (system.structure, system.version)
         if ukey != self._Ku_key:  # K does not depend on dt
             self._hu = Hierarchy(system.K, self._Pu, self.u_cycle, self.ratio)
             self._Ku_key = ukey
         t2 = time.perf_counter()
-        C = system.pp_block(dt)
-        self._hp = Hierarchy(schur_approximation(system, dt, *self.schur), self._Pp, self.p_cycle,
+        C = system.C
+        self._hp = Hierarchy(system.schur_approximation(*self.schur), self._Pp, self.p_cycle,
                              self.ratio)
         t3 = time.perf_counter()
         Q = system.Q.tocsr()
         QT = Q.T.tocsr()
         for M in (Q, QT, C):
             M.sort_indices()
-        nu_, n, m = dofs.n_u, dofs.n, self.restart
+        n_u, n, m = system.n_u, system.n, self.restart
         nl_u = len(self._hu.As)
         nl_p = len(self._hp.As)
         # header (mg_kernels): 0 n_u, 1 n, 2-5 level ranges, 6-9 K, Q, Q^T, C, 15 restart,
         # 16-19 cycles
         n0 = 3 * nl_u - 2 + 3 * nl_p - 2  # level matrices come first
-        hdr = {0: nu_, 1: n, 2: 0, 3: nl_u, 4: nl_u, 5: nl_u + nl_p, 6: n0, 7: n0 + 1,
+        hdr = {0: n_u, 1: n, 2: 0, 3: nl_u, 4: nl_u, 5: nl_u + nl_p, 6: n0, 7: n0 + 1,
                8: n0 + 2, 9: n0 + 3, 15: m, 16: self.u_cycle[0], 17: self.u_cycle[1],
                18: self.p_cycle[0], 19: self.p_cycle[1]}
         self.store.load([self._hu, self._hp], {"K": system.K.tocsr(), "Q": Q, "QT": QT, "C": C},
@@ -599,7 +338,7 @@ class MultigridGMRES(StepSolver):
             self.Hs = ti.ndarray(ti.f64, (m + 1, m + 5))
             self._vec = ti.ndarray(ti.f64, n)
             self._kshape = (m, n)
-        self.n, self.n_u = n, nu_
+        self.n, self.n_u = n, n_u
         self._Y = np.zeros((0, n))  # projection history: A Y = W, W orthonormal
         self._Wp = np.zeros((0, n))
         self._w2 = None  # GMRES weight of the pressure block (set by the first solve)
@@ -670,15 +409,15 @@ class MultigridGMRES(StepSolver):
                 self._prec_row(j)
                 kern.k_matvec(iv, fv, V, m + 1, j + 1)
                 h = np.zeros(j + 2)
-                nu_ = self.n_u
-                before = float(kern.k_dot_rows(V, n, nu_, w2, j + 1, j + 1))
+                n_u = self.n_u
+                before = float(kern.k_dot_rows(V, n, n_u, w2, j + 1, j + 1))
                 for p in range(2):
-                    hv = np.array([kern.k_dot_rows(V, n, nu_, w2, i, j + 1)
+                    hv = np.array([kern.k_dot_rows(V, n, n_u, w2, i, j + 1)
                                    for i in range(j + 1)])
                     h[:j + 1] += hv
                     hbuf.from_numpy(np.concatenate([hv, np.zeros(m + 1 - hv.size)]))
                     kern.k_update_row(V, n, hbuf, j)
-                    nrm2 = float(kern.k_dot_rows(V, n, nu_, w2, j + 1, j + 1))
+                    nrm2 = float(kern.k_dot_rows(V, n, n_u, w2, j + 1, j + 1))
                     again = self.reorth == 2 or (self.reorth == 0 and nrm2 < 0.5 * before)
                     if p == 0 and not again:
                         break
@@ -793,72 +532,3 @@ class MultigridGMRES(StepSolver):
         x = self._get(m + 2)
         self._remember(x)
         return x, total
-
-
-def _mem_total_mb() -> float:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemTotal:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return 16384.0
-
-
-class AutoSolver(StepSolver):
-    """The fastest solver that fits: ``direct`` (factorised once per day) while
-    its predicted peak memory stays below ``memory_fraction`` of the machine's
-    memory, ``mg-gmres`` beyond (or from ``threshold`` unknowns when given).
-
-    Measured by bench/solver.py on the 2-core development machine (one day,
-    10-step ramp, callus model): the multifrontal direct solver's day is ~3x
-    faster than mg-gmres at every level L0..L3 (7k..456k unknowns), so on
-    time alone there is no crossover up to L3. Its factor holds about
-    11 n log2(n) values for n unknowns (nested dissection of a 2-D grid:
-    168 per unknown at L2, ~200 at L3), so mg-gmres, whose memory grows
-    linearly, takes over where a factorisation would no longer fit.
-    """
-
-    name = "auto"
-    #: factor values per unknown and log2(unknowns), fitted at L2-L3
-    DIRECT_ENTRIES_PER_DOF_LOG = 11.0
-    #: peak memory over the factor's (the step matrix, transient fronts), measured at L2-L3
-    DIRECT_OVERHEAD = 1.5
-
-    def __init__(self, threshold: int | None = None, memory_fraction: float = 0.4,
-                 **mg_options):
-        super().__init__()
-        if not 0 < memory_fraction <= 1:
-            raise ValueError(f"memory_fraction={memory_fraction} must be in (0, 1]")
-        self.threshold = None if threshold is None else int(threshold)
-        self.memory_fraction = float(memory_fraction)
-        self._mg_options = mg_options
-        self.inner: StepSolver | None = None
-
-    def choose(self, n: int) -> str:
-        """'direct' or 'mg-gmres' for a system of n unknowns."""
-        if self.threshold is not None:
-            return "mg-gmres" if n >= self.threshold else "direct"
-        return "direct" if self.direct_mb(n) <= self.memory_fraction * _mem_total_mb() else "mg-gmres"
-
-    @classmethod
-    def direct_mb(cls, n: int) -> float:
-        """Predicted peak memory (MB) of the direct solver for n unknowns."""
-        entries = cls.DIRECT_ENTRIES_PER_DOF_LOG * n * np.log2(max(n, 2))
-        return cls.DIRECT_OVERHEAD * 8.0 * entries / 2 ** 20
-
-    def _setup(self, system, dt):
-        name = self.choose(system.n)
-        if self.inner is None or self.inner.name != name:
-            self.inner = (MultigridGMRES(**self._mg_options) if name == "mg-gmres"
-                          else DirectSolver())
-            log.info("solver auto: direct predicted %.0f MB for %d unknowns",
-                     self.direct_mb(system.n), system.n)
-            log.info("solver auto: %s for %d unknowns", name, system.n)
-        self.inner.prepare(system, dt)
-
-    def _solve(self, rhs, x0):
-        x, its = self.inner._solve(rhs, x0)
-        self.last_initial_residual = getattr(self.inner, "last_initial_residual", float("nan"))
-        return x, its

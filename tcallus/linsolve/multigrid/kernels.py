@@ -1,6 +1,6 @@
 """Taichi kernels of the geometric multigrid and the preconditioned GMRES.
 
-Storage (built by :class:`tcallus.poro.multigrid.MGStore`), a few ndarrays
+Storage (built by :class:`tcallus.linsolve.multigrid.gmres.MGStore`), a few ndarrays
 (a launch costs ~15 us per ndarray argument on this project's CPUs):
 
 ``iv`` (i32): a header (below), the level table (``LV``: 6 ints per level:
@@ -269,28 +269,28 @@ def _vcycle(iv: T, fv: T, gv: T, W: T, l0, l1, pre, post):
 @ti.func
 def _prec_p_rhs(iv: T, W: T, V: T, j):
     """B_p = V[j, n_u:]."""
-    nu = iv[0]
-    vb = j * iv[1] + nu
+    n_u = iv[0]
+    vb = j * iv[1] + n_u
     wb = BR * iv[21] + _lv(iv, iv[4], 1)
-    for i in range(iv[1] - nu):
+    for i in range(iv[1] - n_u):
         W[wb + i] = V[vb + i]
 
 
 @ti.func
 def _prec_u_rhs(iv: T, fv: T, W: T, V: T, j):
     """z_p = -X_p; B_u = V[j, :n_u] + Q z_p (z = row m + 1 of V)."""
-    nu = iv[0]
+    n_u = iv[0]
     n = iv[1]
     zb = (iv[15] + 1) * n
     nv = iv[21]
     xp = XR * nv + _lv(iv, iv[4], 1)
-    for i in range(n - nu):
-        V[zb + nu + i] = -W[xp + i]
+    for i in range(n - n_u):
+        V[zb + n_u + i] = -W[xp + i]
     bu = BR * nv + _lv(iv, iv[2], 1)
     vb = j * n
     pq = _mp(iv, iv[7])
-    for i in range(nu):
-        W[bu + i] = V[vb + i] + _rowdot(iv, fv, pq, i, V, zb + nu)
+    for i in range(n_u):
+        W[bu + i] = V[vb + i] + _rowdot(iv, fv, pq, i, V, zb + n_u)
 
 
 @ti.func
@@ -318,7 +318,7 @@ def _prec(iv: T, fv: T, gv: T, W: T, V: T, j):
 @ti.func
 def _matvec(iv: T, fv: T, V: T, src, dst):
     """V[dst] = A V[src], A = [[K, -Q], [-Q^T, -C]]."""
-    nu = iv[0]
+    n_u = iv[0]
     n = iv[1]
     sb = src * n
     db = dst * n
@@ -326,10 +326,10 @@ def _matvec(iv: T, fv: T, V: T, src, dst):
     pq = _mp(iv, iv[7])
     pt = _mp(iv, iv[8])
     pc = _mp(iv, iv[9])
-    for i in range(nu):
-        V[db + i] = _rowdot(iv, fv, pk, i, V, sb) - _rowdot(iv, fv, pq, i, V, sb + nu)
-    for i in range(n - nu):
-        V[db + nu + i] = -_rowdot(iv, fv, pt, i, V, sb) - _rowdot(iv, fv, pc, i, V, sb + nu)
+    for i in range(n_u):
+        V[db + i] = _rowdot(iv, fv, pk, i, V, sb) - _rowdot(iv, fv, pq, i, V, sb + n_u)
+    for i in range(n - n_u):
+        V[db + n_u + i] = -_rowdot(iv, fv, pt, i, V, sb) - _rowdot(iv, fv, pc, i, V, sb + n_u)
 
 
 @ti.func
@@ -350,7 +350,7 @@ def _scales(iv: T, fv: T, V: T, xr, br):
     """Block norms for x = V[xr], b = V[br]: (|r_u|, |r_p|, s_u, s_p) with
     r = b - A x and s the size of the terms that balance in each block:
     s_u = |K u| + |Q p| + |b_u|, s_p = |Q^T u| + |C p| + |b_p|."""
-    nu = iv[0]
+    n_u = iv[0]
     n = iv[1]
     xb = xr * n
     bb = br * n
@@ -362,9 +362,9 @@ def _scales(iv: T, fv: T, V: T, xr, br):
     a1 = 0.0
     a2 = 0.0
     a3 = 0.0
-    for i in range(nu):
+    for i in range(n_u):
         t1 = _rowdot(iv, fv, pk, i, V, xb)
-        t2 = _rowdot(iv, fv, pq, i, V, xb + nu)
+        t2 = _rowdot(iv, fv, pq, i, V, xb + n_u)
         bi = V[bb + i]
         r = bi - t1 + t2
         a0 += r * r
@@ -375,10 +375,10 @@ def _scales(iv: T, fv: T, V: T, xr, br):
     c1 = 0.0
     c2 = 0.0
     c3 = 0.0
-    for i in range(n - nu):
+    for i in range(n - n_u):
         t1 = _rowdot(iv, fv, pt, i, V, xb)
-        t2 = _rowdot(iv, fv, pc, i, V, xb + nu)
-        bi = V[bb + nu + i]
+        t2 = _rowdot(iv, fv, pc, i, V, xb + n_u)
+        bi = V[bb + n_u + i]
         r = bi + t1 + t2
         c0 += r * r
         c1 += t1 * t1
@@ -389,26 +389,26 @@ def _scales(iv: T, fv: T, V: T, xr, br):
 
 
 @ti.func
-def _dot_rows(V: T, n, nu, w2, a, b):
+def _dot_rows(V: T, n, n_u, w2, a, b):
     """Weighted inner product of rows a, b of V: u part + w2 * p part."""
     su = 0.0
     sp = 0.0
     ab = a * n
     bb = b * n
-    for i in range(nu):
+    for i in range(n_u):
         su += V[ab + i] * V[bb + i]
-    for i in range(nu, n):
+    for i in range(n_u, n):
         sp += V[ab + i] * V[bb + i]
     return su + w2 * sp
 
 
 @ti.func
-def _gs_pass(V: T, Hs: T, n, nu, w2, j):
+def _gs_pass(V: T, Hs: T, n, n_u, w2, j):
     """One classical Gram-Schmidt pass of V[j+1] against V[0..j], coefficients
     added into H[:, j] (scratch: column m + 3 of Hs)."""
     hc = Hs.shape[1] - 2
     for k in range(j + 1):
-        s = _dot_rows(V, n, nu, w2, k, j + 1)
+        s = _dot_rows(V, n, n_u, w2, k, j + 1)
         Hs[k, hc] = s
         Hs[k, j] += s
     wb = (j + 1) * n
@@ -420,7 +420,7 @@ def _gs_pass(V: T, Hs: T, n, nu, w2, j):
 
 
 @ti.func
-def _orthogonalise(V: T, Hs: T, n, nu, w2, j, passes):
+def _orthogonalise(V: T, Hs: T, n, n_u, w2, j, passes):
     """Gram-Schmidt of V[j+1] against V[0..j]: ``passes`` 1 or 2 classical
     passes, 0 = a second pass only when the first cancelled more than
     1 - 1/sqrt(2) of the norm (Daniel et al. 1976); normalises V[j+1], fills
@@ -429,12 +429,12 @@ def _orthogonalise(V: T, Hs: T, n, nu, w2, j, passes):
         Hs[k, j] = 0.0
     before = 0.0
     if passes == 0:
-        before = _dot_rows(V, n, nu, w2, j + 1, j + 1)
-    _gs_pass(V, Hs, n, nu, w2, j)
-    nrm2 = _dot_rows(V, n, nu, w2, j + 1, j + 1)
+        before = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
+    _gs_pass(V, Hs, n, n_u, w2, j)
+    nrm2 = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
     if passes == 2 or (passes == 0 and nrm2 < 0.5 * before):
-        _gs_pass(V, Hs, n, nu, w2, j)
-        nrm2 = _dot_rows(V, n, nu, w2, j + 1, j + 1)
+        _gs_pass(V, Hs, n, n_u, w2, j)
+        nrm2 = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
     nrm = ti.sqrt(nrm2)
     Hs[j + 1, j] = nrm
     if nrm > 0.0:
@@ -609,8 +609,8 @@ def k_scales(iv: I1, fv: F1, V: F1, xr: ti.i32, br: ti.i32) -> ti.types.vector(4
 
 
 @ti.kernel
-def k_dot_rows(V: F1, n: ti.i32, nu: ti.i32, w2: ti.f64, a: ti.i32, b: ti.i32) -> ti.f64:
-    return _dot_rows(V, n, nu, w2, a, b)
+def k_dot_rows(V: F1, n: ti.i32, n_u: ti.i32, w2: ti.f64, a: ti.i32, b: ti.i32) -> ti.f64:
+    return _dot_rows(V, n, n_u, w2, a, b)
 
 
 @ti.kernel
