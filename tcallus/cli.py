@@ -14,33 +14,10 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .cli_common import run_handler
+from .cli_common import setup_logging as _setup_logging
 
 log = logging.getLogger("tcallus")
-
-
-def _setup_logging(args, folder: Path | None = None) -> None:
-    level = logging.WARNING if getattr(args, "quiet", False) else (
-        logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
-    root = logging.getLogger()
-    root.setLevel(logging.DEBUG)
-    for h in list(root.handlers):
-        root.removeHandler(h)
-    sh = logging.StreamHandler(sys.stderr)
-    sh.setLevel(level)
-    sh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%H:%M:%S"))
-    root.addHandler(sh)
-    if folder is not None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            fh = logging.FileHandler(folder / "tcallus.log")
-        except OSError as exc:
-            raise ValueError(f"run folder {folder}: cannot create or write it "
-                             f"({exc.strerror or exc})") from None
-        fh.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
-        fh.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-        root.addHandler(fh)
-    for noisy in ("matplotlib", "PIL"):
-        logging.getLogger(noisy).setLevel(logging.WARNING)
 
 
 def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
@@ -227,26 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    try:
-        return args.fn(args)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
-        from .healing.runner import RunIOError
-        from .healing.simulation import SimulationError
-        from .linsolve.base import SolverError
-
-        if isinstance(exc, (SolverError, SimulationError, RunIOError)):
-            print(f"tcallus: run failed: {exc}", file=sys.stderr)
-            log.debug("details", exc_info=True)
-            return 1
-        if isinstance(exc, (ValueError, KeyError, OSError)):
-            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            print(f"tcallus: error: {msg}", file=sys.stderr)
-            log.debug("details", exc_info=True)
-            return 2
-        raise
+    return run_handler(args)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from ..cli_common import run_handler, setup_logging
+
 log = logging.getLogger("tcallus")
 
 
@@ -77,15 +79,6 @@ def format_table(spec, rows) -> str:
     return "\n".join(lines)
 
 
-def _setup_logging(args, folder):
-    try:
-        from ..cli import _setup_logging as setup
-    except ImportError:  # pragma: no cover
-        logging.basicConfig(level=logging.INFO)
-        return
-    setup(args, folder)
-
-
 def _quiet_dask(record: logging.LogRecord) -> bool:
     """Log filter: Dask's (and its web stack's) records below WARNING are dropped."""
     return record.levelno >= logging.WARNING or not record.name.startswith(
@@ -110,7 +103,7 @@ def cmd_sweep(args) -> int:
         for c in spec.cases:
             print(f"  {c.name:60s} {states[c.name]}")
         return 0
-    _setup_logging(args, args.out)
+    setup_logging(args, args.out)
     if not args.verbose:  # Dask's own INFO lines (scheduler, nannies) only with -v
         for h in logging.getLogger().handlers:
             h.addFilter(_quiet_dask)
@@ -138,12 +131,12 @@ def cmd_sweep(args) -> int:
 
 def main(argv=None) -> int:
     """``python -m tcallus.sweep.cli ...`` = ``tcallus sweep ...`` (one code path)."""
-    from ..cli import main as tcallus_main
-
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] != "sweep":
         argv = ["sweep", *argv]
-    return tcallus_main(argv)
+    ap = argparse.ArgumentParser(prog="tcallus")
+    add_parser(ap.add_subparsers(dest="cmd", required=True))
+    return run_handler(ap.parse_args(argv))
 
 
 if __name__ == "__main__":
