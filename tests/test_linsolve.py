@@ -1,0 +1,120 @@
+"""The matrix-level solver interface: the registry and StepSystem-level solves."""
+import logging
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from tcallus.config import Config
+from tcallus.linsolve.base import LinearSolver, SolverError, StepSystem
+from tcallus.linsolve.registry import SOLVERS, config_options, make_solver, solver_from_config
+from tcallus.poro.assembly import PoroSystem
+from tcallus.poro.dofs import traction_load_vector
+from test_poro_solvers import DT, callus_case
+
+
+@pytest.fixture(scope="module")
+def step():
+    """The step system of a small heterogeneous callus (h = 3 mm, 269 unknowns)
+    and a right-hand side: the first step of the 500 N ramp."""
+    cm, bc, mat = callus_case(3.0)
+    system = PoroSystem(cm.grid, bc)
+    system.set_materials(mat)
+    f = traction_load_vector(cm.grid, bc, system.dofs, 500.0 / 3)
+    return system, system.step_system(DT), system.rhs(f, np.zeros(system.n))
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_registry_builds_each_named_solver(name):
+    s = make_solver(name)
+    assert isinstance(s, LinearSolver) and s.name == name
+
+
+def test_registry_refuses_an_unknown_name_listing_the_allowed_ones():
+    with pytest.raises(ValueError) as err:
+        make_solver("superlu-please")
+    msg = str(err.value)
+    assert "superlu-please" in msg
+    for name in SOLVERS:
+        assert name in msg
+
+
+def test_registry_names_are_the_configs():
+    from tcallus.config import SolverConfig
+
+    assert set(SolverConfig.__dataclass_fields__["name"].metadata["choices"]) == set(SOLVERS)
+
+
+def test_solver_from_config_passes_the_config_options():
+    s = Config().solver
+    cfg = type(s)(name="jacobi-cg", rtol=1e-9, inner_rtol=1e-11, max_iterations=77)
+    assert config_options(cfg) == {"rtol": 1e-9, "inner_rtol": 1e-11, "maxit": 77}
+    solver = solver_from_config(cfg)
+    assert (solver.rtol, solver.inner_rtol, solver.maxit) == (1e-9, 1e-11, 77)
+    assert config_options(type(s)(name="direct")) == {}
+    assert solver_from_config(type(s)(name="mg-gmres", max_iterations=300)).maxit == 300
+
+
+def test_step_system_blocks_and_key(step):
+    system, st, _ = step
+    assert (st.n_u, st.n_p, st.n) == (system.dofs.n_u, system.dofs.n_p, system.n)
+    A = st.matrix()
+    assert abs(A - A.T).max() <= 1e-14 * abs(A).max()  # symmetric to round-off
+    assert np.array_equal(A[:st.n_u, st.n_u:].toarray(), -st.Q.toarray())
+    assert np.array_equal(A[st.n_u:, st.n_u:].toarray(), -st.C.toarray())
+    assert system.step_system(DT * (1 + 1e-14)) is st          # equal steps: one system
+    assert system.step_system(2 * DT).key != st.key
+    assert st.hints.node_dofs.shape == (system.grid.n_nodes, 3)
+    assert st.schur_mass().shape == (st.n_p,) and np.all(st.schur_mass() >= 0)
+
+
+@pytest.mark.parametrize("name,opts,rtol", [("direct", {}, 1e-10), ("taichi-ldlt", {}, 1e-10),
+                                            ("mg-gmres", {"rtol": 1e-11}, 1e-7),
+                                            ("jacobi-cg", {}, 1e-7), ("auto", {}, 1e-10)])
+def test_solvers_match_scipy_spsolve_on_the_step_system(step, name, opts, rtol):
+    """Every solver on the same assembled StepSystem as scipy's spsolve, refined
+    by two steps of iterative refinement (plain spsolve is off by ~1e-6 in p)."""
+    _, st, b = step
+    A = st.matrix().tocsc()
+    x_ref = spla.spsolve(A, b)
+    for _ in range(2):
+        x_ref = x_ref + spla.spsolve(A, b - A @ x_ref)
+    s = make_solver(name, **opts)
+    s.prepare(st)
+    x = s.solve(b)
+    n_u = st.n_u
+    for blk in (slice(0, n_u), slice(n_u, None)):
+        err = np.abs(x[blk] - x_ref[blk]).max() / np.abs(x_ref[blk]).max()
+        assert err < rtol, (name, err)
+    s.close()
+
+
+def test_a_bare_step_system_needs_no_discretisation(step, caplog):
+    """Blocks only (no grid hints, no Schur diagonal): the direct solver falls
+    back to SuperLU with COLAMD (logged) and solves; mg-gmres says what is missing."""
+    _, st, b = step
+    bare = StepSystem(K=st.K, Q=st.Q, C=st.C, structure="bare", dt=DT)
+    s = make_solver("direct")
+    with caplog.at_level(logging.WARNING, logger="tcallus.linsolve.direct.solver"):
+        s.prepare(bare)
+    assert s.active_method == "colamd"
+    x = s.solve(b)
+    A = bare.matrix()
+    assert sp.linalg.norm(A - st.matrix()) == 0.0
+    assert np.linalg.norm(A @ x - b) / np.linalg.norm(b) < 1e-10
+    with pytest.raises(SolverError, match="grid hints"):
+        make_solver("mg-gmres").prepare(bare)
+    with pytest.raises(SolverError, match="schur_mass"):
+        make_solver("jacobi-cg").prepare(bare)
+
+
+def test_setup_is_cached_per_key(step):
+    system, st, b = step
+    s = make_solver("direct")
+    for _ in range(3):
+        s.prepare(system.step_system(DT))
+        s.solve(b)
+    assert s.stats["setups"] == 1 and s.stats["solves"] == 3
+    s.prepare(system.step_system(2 * DT))
+    assert s.stats["setups"] == 2
