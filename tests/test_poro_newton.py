@@ -118,3 +118,12 @@ def test_a_changing_tangent_triggers_refactorisation_and_newton_converges(case):
     assert solver.stats["setups"] == len(form.keys) > len(TIMES)
     assert solver.stats["solves"] == sum(res.newton_iterations)
     assert np.abs(res.x[:form.n_u]).max() < u_max  # the cubic spring stiffens the solid
+
+
+def test_the_healing_history_reports_newton_iterations():
+    from tcallus.healing.simulation import HealingSimulation
+    from test_healing import coarse
+
+    sim = HealingSimulation(coarse(**{"model.origin": "soft_tissue"}))
+    row = sim.advance(sim.initial_state()).row
+    assert row["newton_iterations"] == sim.config.loading.ramp_steps  # one per ramp step
