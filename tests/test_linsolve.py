@@ -118,3 +118,16 @@ def test_setup_is_cached_per_key(step):
     assert s.stats["setups"] == 1 and s.stats["solves"] == 3
     s.prepare(system.step_system(2 * DT))
     assert s.stats["setups"] == 2
+
+
+def test_a_step_system_of_replaced_materials_refuses_its_lazy_parts():
+    cm, bc, mat = callus_case(3.0)
+    system = PoroSystem(cm.grid, bc)
+    system.set_materials(mat)
+    old = system.step_system(DT)
+    system.set_materials(mat)  # the next day
+    assert system.step_system(DT).key != old.key
+    with pytest.raises(RuntimeError, match="materials were replaced"):
+        old.schur_mass()
+    with pytest.raises(RuntimeError, match="materials were replaced"):
+        old.matrix()

@@ -241,9 +241,24 @@ class PoroSystem:
         st = self._step
         if st is None or st.key != (self.structure, self.version, float(f"{dt:.12g}")):
             dt = float(dt)
+            version = self.version
+
+            def current():  # the lazy parts read the current blocks and materials
+                if self.version != version:
+                    raise RuntimeError("a step system whose materials were replaced since; "
+                                       "take a new step_system()")
+
+            def schur_mass(modulus: str = "bulk", scale: float = 1.0) -> np.ndarray:
+                current()
+                return self.schur_mass(modulus, scale)
+
+            def full() -> sp.csr_matrix:
+                current()
+                return self.matrix(dt)
+
             st = StepSystem(K=self.K, Q=self.Q, C=self.pp_block(dt), hints=self.hints,
-                            schur_mass=self.schur_mass, structure=self.structure,
-                            version=self.version, dt=dt, full=lambda: self.matrix(dt))
+                            schur_mass=schur_mass, structure=self.structure,
+                            version=version, dt=dt, full=full)
             self._step = st
         return st
 
