@@ -32,7 +32,6 @@ from ..linsolve.registry import solver_from_config
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
-from ..poro.stimuli import compute_stimuli
 from . import geometry as geo
 from .diffusion import CellDiffusion
 from .regulation import FRACTION_NAMES, RegulationParams, TissueHistory, classify, mix, stimulus
@@ -187,7 +186,7 @@ class HealingSimulation:
         except SolverError as exc:
             raise SimulationError(f"day {day}: poroelastic solve failed: {exc}") from exc
         t_fe = time.perf_counter() - t0
-        st = compute_stimuli(self.poro.system, res.x, velocity=self.config.regulation.velocity)
+        st = self.poro.stimuli(res.x, velocity=self.config.regulation.velocity)
         self._check_finite(day, res.x, st)
         gamma = st["octahedral_shear_strain"].reshape(self.region.shape)
         vel = st["fluid_velocity_um_s"].reshape(self.region.shape)
