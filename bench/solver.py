@@ -11,7 +11,7 @@ Baseline, in the same run and on the very matrix tcallus assembles: scipy
 and reused for the 10 steps: the honest baseline of a direct solve.
 
 Solvers (``--solvers``): ``direct`` (the default: multifrontal signed
-Cholesky on the grid's nested-dissection tree, :mod:`tcallus.poro.multifrontal`,
+Cholesky on the grid's nested-dissection tree, :mod:`tcallus.linsolve.direct.multifrontal`,
 subtrees on worker processes), ``direct-superlu`` (SuperLU in the same
 order, unpivoted), ``mg-gmres`` (GMRES + geometric multigrid, Taichi
 kernels), ``auto``, ``taichi-ldlt``, ``jacobi-cg`` (the plain Jacobi-PCG the
@@ -65,7 +65,7 @@ import scipy  # noqa: E402
 
 from bench.memory import PeakMemory, peak_rss_of, rss_mb as _rss_mb, available_mb as _available_mb  # noqa: E402
 from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel_diff, splu_day  # noqa: E402,F401
-from tcallus.poro.solvers import SolverError, StepSolver  # noqa: E402
+from tcallus.linsolve.base import LinearSolver as StepSolver, SolverError  # noqa: E402
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pyamg-gmres", "pypardiso", "mumps",
                    "taichi-ldlt", "jacobi-cg")
@@ -99,11 +99,11 @@ class PardisoPeer(StepSolver):
 
         super().__init__()
 
-    def _setup(self, system, dt):
+    def _setup(self, system):
         import scipy.sparse as sp
         from pypardiso import PyPardisoSolver
 
-        self._Au = sp.triu(system.matrix(dt), format="csr")
+        self._Au = sp.triu(system.matrix(), format="csr")
         self._ps = PyPardisoSolver(mtype=-2)
         self._ps.factorize(self._Au)
 
@@ -128,10 +128,10 @@ class MumpsPeer(StepSolver):
         self._mumps = mumps
         self._ctx = None
 
-    def _setup(self, system, dt):
+    def _setup(self, system):
         import scipy.sparse as sp
 
-        L = sp.tril(system.matrix(dt), format="coo")
+        L = sp.tril(system.matrix(), format="coo")
         m = self._mumps
         if hasattr(m, "Context"):  # python-mumps
             self._ctx = m.Context()
@@ -157,7 +157,7 @@ class MumpsPeer(StepSolver):
 class PyamgGMRES(StepSolver):
     """The library-multigrid peer of ``mg-gmres``: scipy's restarted GMRES
     (restart 50), preconditioned by the same block upper triangular ``P``
-    (tcallus.poro.multigrid's docstring: y_p = -S^-1 r_p, y_u = K^-1 (r_u + Q
+    (tcallus.linsolve.multigrid's docstring: y_p = -S^-1 r_p, y_u = K^-1 (r_u + Q
     y_p), S^ = C + M_p / K_dr from ``schur_approximation``), K^-1 and S^-1 each
     one V-cycle of pyamg smoothed aggregation (set up once per day). Near
     nullspace of K: the axisymmetric displacement block's rigid-body mode
@@ -174,24 +174,22 @@ class PyamgGMRES(StepSolver):
         super().__init__()
         self.rtol, self.restart, self.maxiter = rtol, restart, maxiter
 
-    def _setup(self, system, dt):
+    def _setup(self, system):
         import pyamg
         import scipy.sparse.linalg as spla
 
-        from tcallus.poro.multigrid import schur_approximation
-
-        dofs = system.dofs
-        nu_ = dofs.n_u
+        nu_ = system.n_u
+        ur, uz = system.hints.node_dofs[:, 0], system.hints.node_dofs[:, 1]
         B = np.zeros((nu_, 2))
-        B[dofs.ur[dofs.ur >= 0], 0] = 1.0
-        B[dofs.uz[dofs.uz >= 0], 1] = 1.0
+        B[ur[ur >= 0], 0] = 1.0
+        B[uz[uz >= 0], 1] = 1.0
         K = system.K.tocsr()
-        S = schur_approximation(system, dt)
+        S = system.schur_approximation()
         self._mu = pyamg.smoothed_aggregation_solver(K, B=B, symmetry="symmetric",
                                                      max_coarse=400)
         self._mp = pyamg.smoothed_aggregation_solver(S, symmetry="symmetric", max_coarse=400)
         self._Q = system.Q.tocsr()
-        self._A = system.matrix(dt).tocsr()
+        self._A = system.matrix().tocsr()
         ku, kp = self._mu.aspreconditioner(cycle="V"), self._mp.aspreconditioner(cycle="V")
         Q = self._Q
 
@@ -223,9 +221,9 @@ PEER_CLASSES = {"pypardiso": PardisoPeer, "mumps": MumpsPeer, "pyamg-gmres": Pya
 
 def make(name: str):
     """A fresh solver by name: tcallus's (make_solver), ``direct-superlu`` (the
-    direct solver's SuperLU method), a peer of :data:`PEER_CLASSES` (ImportError
-    when its library is missing), ``taichi-ldlt``."""
-    from tcallus.poro.solvers import DirectSolver, make_solver
+    direct solver's SuperLU method), ``pypardiso`` (peer), ``taichi-ldlt``."""
+    from tcallus.linsolve.direct.solver import DirectSolver
+    from tcallus.linsolve.registry import make_solver
 
     if name == "direct-superlu":
         return DirectSolver(method="superlu")
@@ -235,7 +233,7 @@ def make(name: str):
         return make_solver(name)
     except ValueError:
         if name == "taichi-ldlt":
-            from tcallus.poro.taichi_direct import TaichiLDLTSolver
+            from tcallus.linsolve.direct.taichi_ldlt import TaichiLDLTSolver
 
             return TaichiLDLTSolver()
         raise
@@ -397,7 +395,7 @@ def warm_start_study(case: Case, ref) -> dict:
     ``ref``: reference states for the ``diff`` (None: not computed)."""
     from tcallus.poro.assembly import PoroSystem
     from tcallus.poro.dofs import traction_load_vector
-    from tcallus.poro.multigrid import MultigridGMRES
+    from tcallus.linsolve.multigrid.gmres import MultigridGMRES
     from tcallus.poro.ramp import ramp_history
 
     system = PoroSystem(case.grid, case.bc)
@@ -453,7 +451,7 @@ def compile_times(case: Case, solvers) -> dict:
     model. With the offline cache on, a "first call" loads the kernel from the
     cache if it is there (use --cold-cache for true compile times)."""
     from tcallus.poro.assembly import PoroSystem
-    from tcallus.poro.solvers import TaichiJacobiPCG
+    from tcallus.linsolve.cg.schur_cg import TaichiJacobiPCG
     from tcallus.runtime import current_arch
 
     out = {}
@@ -487,7 +485,7 @@ def compile_times(case: Case, solvers) -> dict:
     if "taichi-ldlt" in solvers and current_arch() in (None, "cpu"):
         import taichi as ti
 
-        from tcallus.poro.taichi_direct import _fill_triplets
+        from tcallus.linsolve.direct.taichi_ldlt import _fill_triplets
 
         rows = ti.ndarray(ti.i32, 4)
         cols = ti.ndarray(ti.i32, 4)
@@ -703,7 +701,7 @@ def main(argv=None):
         print("  (ldlt: matrix = scipy blocks -> lower-triangle COO ndarrays + CSR copy, fill = "
               "Taichi kernel into SparseMatrixBuilder, build = Eigen triplets -> CSC, factor = "
               "SimplicialLDLT analyse + factorise, probe = accuracy check; splu columns include "
-              "system.matrix(dt).tocsc())")
+              "system.matrix().tocsc())")
         print("   L      dofs  ldlt matrix  fill+build  factor   probe  probe bwd err"
               "  splu factor  splu-sym factor  direct setup")
         for r in ld:

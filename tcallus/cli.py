@@ -8,46 +8,17 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
-import shlex
 import sys
 import time
 from pathlib import Path
 
 from . import __version__
+from .cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL  # noqa: F401 - the exit codes
+from .cli_common import command_line, run_handler
+from .cli_common import setup_logging as _setup_logging
 from .errors import InputError
 
 log = logging.getLogger("tcallus")
-
-#: exit codes (README "Exit codes"): 0 done, 1 the run failed, 2 bad input,
-#: 128 + N stopped by signal N (130 SIGINT, 143 SIGTERM, 129 SIGHUP), 70 internal error
-EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 1, 2, 70
-
-
-def _setup_logging(args, folder: Path | None = None) -> None:
-    level = logging.WARNING if getattr(args, "quiet", False) else (
-        logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
-    root = logging.getLogger()
-    root.setLevel(logging.DEBUG)
-    for h in list(root.handlers):
-        root.removeHandler(h)
-    sh = logging.StreamHandler(sys.stderr)
-    sh.setLevel(level)
-    sh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%H:%M:%S"))
-    root.addHandler(sh)
-    if folder is not None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            fh = logging.FileHandler(folder / "tcallus.log")
-        except OSError as exc:
-            raise InputError(f"run folder {folder}: cannot create or write it "
-                             f"({exc.strerror or exc})") from None
-        fh.tcallus_run_log = True  # where an internal error's traceback goes
-        fh.setLevel(logging.DEBUG if getattr(args, "verbose", False) else logging.INFO)
-        fh.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-        root.addHandler(fh)
-    for noisy in ("matplotlib", "PIL"):
-        logging.getLogger(noisy).setLevel(logging.WARNING)
 
 
 def _common(p: argparse.ArgumentParser, compute: bool = True) -> None:
@@ -193,8 +164,7 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def _cmdline() -> str:
-    return "tcallus " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+_cmdline = command_line
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -249,76 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _log_files() -> list[str]:
-    return [h.baseFilename for h in logging.getLogger().handlers
-            if getattr(h, "tcallus_run_log", False)]
-
-
-def _report_internal_error(exc: BaseException) -> str:
-    """Write the traceback to the run's tcallus.log (or a crash log); return its path."""
-    import tempfile
-    import traceback
-
-    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-    paths = _log_files()
-    if not paths:
-        paths = [str(Path(tempfile.gettempdir()) /
-                     f"tcallus-crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log")]
-    for h in logging.getLogger().handlers:
-        if getattr(h, "tcallus_run_log", False):
-            h.flush()
-    for path in paths:
-        try:
-            with open(path, "a") as fh:
-                fh.write(f"internal error in tcallus {__version__} ({_cmdline()}):\n{text}")
-            return path
-        except OSError:
-            continue
-    return "(no writable log file)"
-
-
 def main(argv=None) -> int:
-    """Entry point; returns the exit code (see EXIT_* above)."""
+    """Entry point; returns the exit code (see :mod:`tcallus.cli_common`)."""
     ap = build_parser()
     args = ap.parse_args(argv)
-    from .io import signals
-
-    installed = signals.install()
-    try:
-        return args.fn(args)
-    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (tcallus.io.signals)
-        import signal
-
-        from .errors import signal_of
-
-        num = signal_of(exc)
-        folder = getattr(args, "_folder", None)
-        hint = ""
-        if folder is not None and (Path(folder) / "state").exists():
-            hint = f"; finished days are kept, continue with: tcallus run --resume {folder}"
-        print(f"tcallus: interrupted by {signal.Signals(num).name}{hint}", file=sys.stderr)
-        return 128 + num
-    except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
-        from .healing.runner import RunIOError
-        from .healing.simulation import SimulationError
-        from .poro.solvers import SolverError
-
-        if isinstance(exc, (SolverError, SimulationError, RunIOError)):
-            print(f"tcallus: run failed: {exc}", file=sys.stderr)
-            log.debug("details", exc_info=True)
-            return EXIT_FAILED
-        if isinstance(exc, InputError):
-            print(f"tcallus: error: {exc}", file=sys.stderr)
-            log.debug("details", exc_info=True)
-            return EXIT_INPUT
-        path = _report_internal_error(exc)
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        print(f"tcallus: internal error (a bug, please report it): {type(exc).__name__}: "
-              f"{first} [traceback in {path}]", file=sys.stderr)
-        return EXIT_INTERNAL
-    finally:
-        if installed:
-            signals.restore()
+    return run_handler(args)
 
 
 if __name__ == "__main__":

@@ -34,10 +34,11 @@ from typing import Callable, Iterable, Protocol
 import numpy as np
 from scipy import ndimage
 
+from ..linsolve.base import SolverError
+from ..linsolve.registry import solver_from_config
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
-from ..poro.solvers import SolverError
 from . import geometry as geo
 from .cells import CellModel, make_cell_model
 from .regulation import FRACTION_NAMES, RegulationRule, TissueHistory, mix, rule_from_config
@@ -131,15 +132,10 @@ class HealingSimulation:
                                 drained=gm.drained_nodes, load_mode=L.load_mode,
                                 load_nodes=gm.load_nodes, load_faces=gm.load_faces)
         self.times, self.forces = ramp_history(L.peak_force, L.ramp_time, L.ramp_steps)
-        s = config.solver
-        opts = {}
-        if s.name == "jacobi-cg":
-            opts = dict(rtol=s.rtol, inner_rtol=s.inner_rtol, maxit=s.max_iterations)
-        elif s.name in ("mg-gmres", "auto"):  # mg rtol is per block (see tcallus.poro.multigrid)
-            opts = dict(maxit=s.max_iterations)
         self.cells = (make_cell_model if cell_model is None else cell_model)(config, gm)
         self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
-                                     solver=s.name, stab_factor=s.stabilisation, **opts)
+                                     solver=solver_from_config(config.solver),
+                                     stab_factor=config.solver.stabilisation)
         self.volumes = self.grid.element_volumes()
 
     def parameters_used(self) -> dict:
@@ -222,8 +218,8 @@ class HealingSimulation:
 
     def _stimuli(self, day: int, x: np.ndarray) -> Stimuli:
         """The element stimuli of the solution at peak load, checked finite."""
-        st = mechanical_stimuli(self.poro.system, x, self.region.shape,
-                                velocity=self.config.regulation.velocity)
+        st = mechanical_stimuli(self.poro.stimuli(x, velocity=self.config.regulation.velocity),
+                                self.region.shape)
         self._check_finite(day, x, st)
         return st
 
@@ -313,6 +309,7 @@ class HealingSimulation:
         dom = self.geometry.cell_domain  # mean cell fraction n/n_max where cells live
         row["cells_mean"] = float(np.sum(f[dom] * V[dom]) / V[dom].sum())
         row["solver_iterations"] = int(np.sum(res.iterations))
+        row["newton_iterations"] = int(np.sum(res.newton_iterations))
         row["seconds_fe"] = t_fe
         row["seconds"] = seconds
         return row

@@ -18,7 +18,6 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
-from ..poro.stimuli import compute_stimuli
 
 #: every stimulus the mechanics provides -> its unit
 UNITS: Mapping[str, str] = MappingProxyType({
@@ -57,13 +56,11 @@ class Stimuli(Mapping):
         return len(self._arrays)
 
 
-def mechanical_stimuli(system, x: np.ndarray, shape: tuple[int, ...], *,
-                       velocity: str = "interstitial") -> Stimuli:
-    """The element stimuli of the poroelastic solution ``x`` of ``system``, each
-    reshaped to the element grid ``shape``; ``velocity`` picks the definition of
-    ``fluid_velocity_um_s`` (``regulation.velocity``)."""
-    st = compute_stimuli(system, x, velocity=velocity)
-    return Stimuli({k: v.reshape(shape) for k, v in st.items()}, UNITS)
+def mechanical_stimuli(raw: Mapping[str, np.ndarray], shape: tuple[int, ...]) -> Stimuli:
+    """The formulation's element stimuli ``raw`` (flat arrays, e.g.
+    :meth:`tcallus.poro.ramp.PoroelasticModel.stimuli` of the solution at peak
+    load) as named arrays of the element grid ``shape``, with their units."""
+    return Stimuli({k: np.asarray(v).reshape(shape) for k, v in raw.items()}, UNITS)
 
 
 def check_provided(rule, provided: Mapping[str, str] = UNITS) -> None:
