@@ -623,6 +623,10 @@ class RuntimeConfig(_Section):
                       choices=("cpu", "cuda", "vulkan", "metal", "opengl", "gpu"))
     threads: int = param(0, "CPU threads of the Taichi runtime; 0 = all cores.", "threads",
                          min=0)
+    max_hours: float = param(72.0, "Refuse, before day 0, a run whose predicted compute time "
+                             "(a lower bound from the solver, the unknowns, the ramp steps, the "
+                             "days and the diffusion substeps; see tcallus.healing.preflight) "
+                             "exceeds this; 0 = no limit.", "hours", min=0.0)
 
 
 # ---------------------------------------------------------------------------

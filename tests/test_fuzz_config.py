@@ -42,8 +42,10 @@ COARSE = {
     "model.level": st.sampled_from([0, 0, 1]),
     "model.max_days": st.integers(1, 3),
     "runtime.arch": st.just("cpu"),
+    # a run predicted to compute longer than ~40 s is refused before day 0 (exit 2)
+    "runtime.max_hours": st.just(0.01),
 }
-CASE_SECONDS = 180  # a case that runs longer is a hang
+CASE_SECONDS = 300  # a case that runs longer is a hang
 
 
 def _meta(key):

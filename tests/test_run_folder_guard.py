@@ -270,3 +270,18 @@ def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path):
         assert d == list(range(d[-1] + 1))
     with open(out / "results.csv", newline="") as fh:
         assert {r["status"] for r in csv.DictReader(fh)} == {"interrupted"}
+
+
+def test_predicted_compute_time_is_checked_against_runtime_max_hours():
+    from tcallus.config import load_config
+    from tcallus.healing import preflight
+
+    cfg = load_config(None, ["model.origin=soft_tissue", "solver.name=jacobi-cg",
+                             "loading.ramp_steps=1000"])
+    p = preflight.predict(cfg)
+    assert p.seconds > 3600 * 72  # 121 days x 1000 steps of the slowest solver
+    with pytest.raises(InputError, match=r"runtime.max_hours = 72: .*loading.ramp_steps = 1000"):
+        preflight.check_run(cfg)
+    preflight.check_run(cfg.replace({"runtime.max_hours": 0.0}))  # no limit
+    fast = preflight.predict(cfg.replace({"solver.name": "direct", "loading.ramp_steps": 10}))
+    assert fast.seconds < p.seconds / 100

@@ -16,8 +16,9 @@ dies hours later:
   values, or ~2 kB per unknown for the iterative solvers);
 * ``model.max_days`` with the output settings: the run folder's predicted
   size against the free disk space;
-* ``loading.ramp_steps`` x ``model.max_days``: the number of linear solves,
-  logged with the other predictions.
+* ``loading.ramp_steps`` x ``model.max_days`` with ``solver.name``: the
+  compute time (a lower bound from :data:`SOLVER_COST`), refused beyond
+  ``runtime.max_hours`` (72 h by default; 0 = no limit).
 
 The checks use only the grid (cheap: milliseconds at level 3); no Taichi
 field is allocated. Costs per unit measured on the 2-core development box
@@ -56,6 +57,16 @@ DIRECT_PEAK_OVER_FACTOR = 1.6
 #: run-folder bytes per element per saved day at full precision (npz + vtu; a
 #: 120-day level-0 run wrote 89 MB for 2,880 elements)
 OUTPUT_BYTES_PER_ELEMENT_DAY = 300
+#: a day's mechanics per solver at N0_UNKNOWNS unknowns (the level-0 tibia): (setup s
+#: per day, s per ramp step, growth exponent in the unknowns); measured on the 2-core
+#: box (bench/solver.py), rounded down: predictions are lower bounds
+N0_UNKNOWNS = 7272
+SOLVER_COST = {
+    "direct": (0.05, 0.003, 1.0),
+    "taichi-ldlt": (0.1, 0.005, 1.2),
+    "mg-gmres": (0.05, 0.03, 1.0),
+    "jacobi-cg": (0.0, 10.0, 1.5),  # ~30 s a step at level 0 measured
+}
 #: share of the available memory / free disk a run may be predicted to use
 MEMORY_SHARE = 0.9
 DISK_SHARE = 0.95
@@ -73,13 +84,14 @@ class Prediction:
     solver: str
     solver_memory_mb: float
     output_mb: float
+    seconds: float  # predicted compute time of the whole run (a lower bound)
 
     def describe(self) -> str:
         return (f"{self.elements} elements, {self.unknowns} unknowns, "
                 f"{self.diffusion_substeps_per_day} diffusion substeps/day "
                 f"(~{self.diffusion_seconds_per_day:.2g} s/day), {self.linear_solves} linear "
                 f"solves, {self.solver} solver ~{self.solver_memory_mb:.0f} MB, "
-                f"run folder <= ~{self.output_mb:.0f} MB")
+                f"run folder <= ~{self.output_mb:.0f} MB, >= ~{self.seconds:.3g} s of compute")
 
 
 def available_memory_mb() -> float:
@@ -138,10 +150,14 @@ def predict(config) -> Prediction:
     every = max(1, int(getattr(config.output, "fields_every", 1) or 1))
     saved_days = min(days, math.ceil(days / every) + len(getattr(config.output, "map_days", ())) + 1)
     out_mb = OUTPUT_BYTES_PER_ELEMENT_DAY * elements * saved_days / 2**20
+    setup, step, expo = SOLVER_COST.get(solver, SOLVER_COST["direct"])
+    grow = (unknowns / N0_UNKNOWNS) ** expo
+    diffusion_s = substeps * elements * SECONDS_PER_ELEMENT_UPDATE
+    seconds = days * (grow * (setup + step * int(config.loading.ramp_steps)) + diffusion_s)
     return Prediction(elements=elements, unknowns=unknowns, diffusion_substeps_per_day=substeps,
-                      diffusion_seconds_per_day=substeps * elements * SECONDS_PER_ELEMENT_UPDATE,
+                      diffusion_seconds_per_day=diffusion_s,
                       linear_solves=days * int(config.loading.ramp_steps), solver=solver,
-                      solver_memory_mb=mem, output_mb=out_mb)
+                      solver_memory_mb=mem, output_mb=out_mb, seconds=seconds)
 
 
 def check_run(config, folder: Path | None = None) -> Prediction:
@@ -174,6 +190,15 @@ def check_run(config, folder: Path | None = None) -> Prediction:
             f"{config.model.element_size:g} mm): {p.unknowns} unknowns; the {p.solver} solver "
             f"would need ~{p.solver_memory_mb:.0f} MB, this machine has {avail:.0f} MB "
             f"available; {hint}")
+    limit = float(getattr(config.runtime, "max_hours", 0.0) or 0.0)
+    if limit and p.seconds > 3600.0 * limit:
+        raise InputError(
+            f"runtime.max_hours = {limit:g}: this run is predicted to take at least "
+            f"{p.seconds / 3600:.3g} hours ({p.linear_solves} linear solves with the {p.solver} "
+            f"solver on {p.unknowns} unknowns: model.max_days = {config.model.max_days}, "
+            f"loading.ramp_steps = {config.loading.ramp_steps}, model.level = "
+            f"{config.model.level}); use a faster solver.name (direct), fewer "
+            "loading.ramp_steps or days, or raise runtime.max_hours (0 = no limit)")
     if folder is not None:
         free = free_disk_mb(folder)
         if p.output_mb > DISK_SHARE * free:
