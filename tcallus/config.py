@@ -533,8 +533,9 @@ class TissueParams(_Section):
                                 "(the solver works in mm^4/(N s): 1e12 x this).", "m^4/(N s)",
                                 min=0.0, min_exclusive=True)
     porosity: float = param(_GR.porosity, "Fluid volume fraction (assumed: 0.8 for soft and "
-                            "trabecular tissues, 0.04 for cortical bone).", "dimensionless",
-                            min=0.0, max=1.0, min_exclusive=True, max_exclusive=True)
+                            "trabecular tissues, 0.04 for cortical bone); at least 0.001, "
+                            "since the interstitial velocity is the Darcy flux / porosity.",
+                            "dimensionless", min=1e-3, max=1.0, max_exclusive=True)
 
     @classmethod
     def of(cls, name: str) -> "TissueParams":

@@ -285,3 +285,29 @@ def test_predicted_compute_time_is_checked_against_runtime_max_hours():
     preflight.check_run(cfg.replace({"runtime.max_hours": 0.0}))  # no limit
     fast = preflight.predict(cfg.replace({"solver.name": "direct", "loading.ramp_steps": 10}))
     assert fast.seconds < p.seconds / 100
+
+
+# -- defects the fuzz found ------------------------------------------------------------------
+def test_a_non_finite_stimulus_stops_the_day_naming_it():
+    """Fuzz: porosity 5e-324 gave v = q / porosity = inf and a 'finished' run with inf in
+    history.csv. The range is now [0.001, 1), and any non-finite stimulus stops the day."""
+    import numpy as np
+
+    from tcallus.config import load_config
+    from tcallus.healing.simulation import HealingSimulation, SimulationError
+
+    with pytest.raises(InputError, match="porosity"):
+        load_config(None, ["tissues.granulation.porosity=5e-324"])
+    sim = HealingSimulation(load_config(None, ["model.origin=soft_tissue", "model.element_size=1.0"]))
+    real = sim.poro.stimuli
+
+    def poisoned(x, velocity="interstitial"):
+        st = dict(real(x, velocity=velocity))
+        v = np.array(st["fluid_velocity_um_s"], dtype=float)
+        v[np.argmax(v)] = np.inf
+        st["fluid_velocity_um_s"] = v
+        return st
+
+    sim.poro.stimuli = poisoned
+    with pytest.raises(SimulationError, match=r"day 0: non-finite fluid_velocity_um_s .* at r = "):
+        sim.run(max_days=0)

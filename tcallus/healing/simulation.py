@@ -273,6 +273,15 @@ class HealingSimulation:
     def _check_finite(self, day, x, st):
         if not np.all(np.isfinite(x)):
             raise SimulationError(f"day {day}: non-finite displacement/pressure in the solution")
+        for name in st:  # every stimulus a rule may read (e.g. v = q / porosity)
+            a = st[name]
+            if not np.all(np.isfinite(a)):
+                i = np.unravel_index(int(np.argmax(~np.isfinite(a))), a.shape)
+                where = geo.REGION_NAMES.get(int(self.region[i]), "?").replace("_", " ")
+                rc, zc = (float(c[i]) for c in self.grid.element_centres())
+                raise SimulationError(
+                    f"day {day}: non-finite {name} ({a[i]}) in the {where} (element {tuple(map(int, i))} "
+                    f"at r = {rc:.2f} mm, z = {zc:.2f} mm): check the tissue properties there")
         g = st["octahedral_shear_strain"]
         limit = self.config.solver.strain_limit
         bad = ~np.isfinite(g) | (g > limit)
