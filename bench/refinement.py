@@ -118,7 +118,7 @@ def make_figure(results: list[dict], path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from tcallus.healing import figures
+    from tcallus.plot import figures
 
     origins = sorted({r["origin"] for r in results})
     levels = sorted({r["level"] for r in results})

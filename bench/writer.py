@@ -34,7 +34,7 @@ def main(argv=None):
 
     runtime.init("cpu")
     from tcallus.config import Config
-    from tcallus.healing import runner
+    from tcallus.io import run_folder as runner
 
     cfg = Config.default().replace(**{"model.level": a.level, "model.max_days": a.days,
                                       "output.figures": False, "equilibrium.enabled": False})

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from tcallus import runtime
 from tcallus.config import Config
-from tcallus.healing.runner import run_to_folder
+from tcallus.io.run_folder import run_to_folder
 
 
 def study(key: str, values, out, label: str, unit: str, overrides: dict | None = None) -> dict:

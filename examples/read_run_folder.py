@@ -13,8 +13,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from tcallus.healing.output import read_history
-from tcallus.healing.replot import load_day, saved_days
+from tcallus.io.writers import read_history
+from tcallus.plot.replot import load_day, saved_days
 
 
 def main(run_dir, day: int | None = None, field: str = "octahedral_shear_strain"):

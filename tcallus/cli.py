@@ -92,7 +92,7 @@ def cmd_run(args) -> int:
             cfg_for_runtime = cfg
         _setup_logging(args, out)
         _init_runtime(args, cfg_for_runtime)
-        from .healing.runner import run_to_folder
+        from .io.run_folder import run_to_folder
 
         oc = run_to_folder(cfg, out, command_line=_cmdline(), quiet=args.quiet,
                            resume=bool(args.resume), allow_config_change=args.allow_config_change)
@@ -156,7 +156,7 @@ def cmd_plot(args) -> int:
     _setup_logging(args)
     if not (Path(args.folder) / "history.csv").exists():
         raise InputError(f"{args.folder}: not a tcallus run folder (no history.csv)")
-    from .healing.replot import replot
+    from .plot.replot import replot
 
     paths = replot(args.folder)
     for p in paths:

@@ -108,7 +108,7 @@ def run_handler(args) -> int:
         print(f"tcallus: interrupted by {signal.Signals(num).name}{hint}", file=sys.stderr)
         return 128 + num
     except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
-        from .healing.runner import RunIOError
+        from .io.run_folder import RunIOError
         from .healing.simulation import SimulationError
         from .linsolve.base import SolverError
 

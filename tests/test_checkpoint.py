@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tcallus.config import Config
-from tcallus.healing.checkpoint import (CHECKPOINT, FORMAT_VERSION, CheckpointError,
+from tcallus.io.checkpoint import (CHECKPOINT, FORMAT_VERSION, CheckpointError,
                                         checkpoint_arrays, load_checkpoint, write_checkpoint)
 from tcallus.healing.simulation import HealingSimulation
 

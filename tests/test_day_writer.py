@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from tcallus.config import Config
-from tcallus.healing import output
-from tcallus.healing.checkpoint import CHECKPOINT
-from tcallus.healing.runner import RunIOError, run_to_folder
+from tcallus.io import writers as output
+from tcallus.io.checkpoint import CHECKPOINT
+from tcallus.io.run_folder import RunIOError, run_to_folder
 
 TIMING = {"seconds", "seconds_fe"}
 

@@ -242,7 +242,7 @@ def test_too_coarse_or_bad_mesh_options(kw, what):
 
 def test_plot_regions(tmp_path, model):
     pytest.importorskip("matplotlib")
-    from tcallus.healing.geometry_plot import plot_regions
+    from tcallus.plot.regions import plot_regions
     p = plot_regions(model, tmp_path / "regions.png", origin="all", dpi=50)
     assert p.stat().st_size > 5_000
     with pytest.raises(ValueError, match="origin"):

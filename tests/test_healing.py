@@ -10,8 +10,8 @@ import pytest
 
 from tcallus.config import Config
 from tcallus.healing import geometry as geo
-from tcallus.healing.output import read_history, read_pvd
-from tcallus.healing.runner import run_to_folder
+from tcallus.io.writers import read_history, read_pvd
+from tcallus.io.run_folder import run_to_folder
 from tcallus.healing.cells import diffusion_coefficient
 from tcallus.healing.simulation import HealingSimulation
 from tcallus.poro.assembly import ElementMaterials

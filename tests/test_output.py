@@ -9,11 +9,11 @@ import pytest
 from PIL import Image
 
 from tcallus.config import Config
-from tcallus.healing import figures
-from tcallus.healing.checkpoint import CHECKPOINT
-from tcallus.healing.output import GRID_ARRAYS, field_unit, read_pvd
-from tcallus.healing.replot import load_day, replot, saved_days
-from tcallus.healing.runner import run_to_folder
+from tcallus.plot import figures
+from tcallus.io.checkpoint import CHECKPOINT
+from tcallus.io.writers import GRID_ARRAYS, field_unit, read_pvd
+from tcallus.plot.replot import load_day, replot, saved_days
+from tcallus.io.run_folder import run_to_folder
 
 BASE = {"model.origin": "soft_tissue", "model.element_size": 1.0}
 

@@ -155,7 +155,7 @@ def test_signal_ends_run_interrupted_and_resume_matches_uninterrupted(tmp_path, 
 def test_stop_check_drops_nothing_finished(tmp_path):
     """The sweep workers' path: should_stop after day 2 -> RunInterrupted, status interrupted."""
     from tcallus.config import load_config
-    from tcallus.healing.runner import run_to_folder
+    from tcallus.io.run_folder import run_to_folder
 
     cfg = load_config(None, ["model.origin=soft_tissue", "model.element_size=1.0",
                              "output.vtk=false", "output.figures=false", "model.max_days=6"])

@@ -11,7 +11,7 @@ from tcallus.config import Config, ConfigError, load_config
 from tcallus.healing import cells as cm
 from tcallus.healing import regulation as rg
 from tcallus.healing.regulation import RuleResult
-from tcallus.healing.runner import run_to_folder
+from tcallus.io.run_folder import run_to_folder
 from tcallus.healing.simulation import HealingSimulation, SimulationError
 from tcallus.healing.stimuli import UNITS
 from tcallus.healing.tissues import CODE_DTYPE, TissueCode

@@ -14,8 +14,11 @@
   bands, the rule of mixtures (paper eq. 2), the 10-day temporal smoothing and
   the tissue fractions.
 - :mod:`tcallus.healing.simulation`: the daily loop (biology, materials,
-  mechanics, stimuli, rule) and its state of named arrays;
-  :mod:`tcallus.healing.checkpoint` saves and restores that state.
+  mechanics, stimuli, rule) and its state of named arrays.
+- :mod:`tcallus.healing.preflight`: a run's cost predicted and refused before day 0.
+
+Nothing here writes a file: run folders, writers and the checkpoint are in
+:mod:`tcallus.io`, figures in :mod:`tcallus.plot`.
 
 Nothing here initialises Taichi; entry points call :func:`tcallus.runtime.init`.
 """

@@ -25,11 +25,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from . import figures
+from ..io.writers import read_history
+from ..plot import figures
+from ..plot.replot import saved_days
 from .cells import ORIGINS as SCENARIOS  # the paper's five scenarios: one per origin
-from .output import read_history
 from .regulation import FRACTION_NAMES
-from .replot import saved_days
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +47,7 @@ def _run_one(config_dict: dict, out: str, command_line: str, quiet: bool, label:
     """One scenario; also the worker-process entry point."""
     from .. import runtime
     from ..config import Config
-    from .runner import run_to_folder
+    from ..io.run_folder import run_to_folder
 
     if arch is not None:  # worker process: its own runtime
         runtime.init(arch=arch, threads=threads)

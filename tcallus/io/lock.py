@@ -12,7 +12,7 @@ Readers (``tcallus plot``, ``tcallus compare``, the sweep's result table) take
 no lock: every file of a day is written to a temporary name and renamed.
 
 Re-entrant within one thread: the CLI takes the lock before it opens the
-folder's log file, and :func:`~tcallus.healing.runner.run_to_folder` takes it
+folder's log file, and :func:`~tcallus.io.run_folder.run_to_folder` takes it
 again for API callers. Another thread of the same process that asks for a
 held folder is refused like another process.
 """

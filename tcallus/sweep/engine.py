@@ -89,7 +89,7 @@ def write_index(spec: SweepSpec, out: Path) -> None:
     import csv
     import io
 
-    from ..healing.output import atomic_write_text
+    from ..io.writers import atomic_write_text
 
     out.mkdir(parents=True, exist_ok=True)
     if spec.source_text:
@@ -295,7 +295,7 @@ def _dask_version() -> str | None:
 
 
 def _log_session(out: Path, spec: SweepSpec, session: dict) -> None:
-    from ..healing.output import atomic_write_text
+    from ..io.writers import atomic_write_text
 
     path = out / "sweep.json"
     try:

@@ -51,7 +51,7 @@ def columns(keys: Sequence[str], days: Sequence[int]) -> list[str]:
 
 
 def _history(folder: Path) -> list[dict]:
-    from ..healing.output import read_history
+    from ..io.writers import read_history
 
     path = Path(folder) / "history.csv"
     try:
@@ -116,7 +116,7 @@ def cell_text(v) -> str:
 
 def write_results(path: Path, keys: Sequence[str], days: Sequence[int], rows: Iterable[dict]) -> Path:
     """Write ``results.csv`` atomically (also while the sweep runs)."""
-    from ..healing.output import atomic_write_text
+    from ..io.writers import atomic_write_text
 
     cols = columns(keys, days)
     buf = io.StringIO()

@@ -10,7 +10,7 @@ process (or directly, for a serial run), and
   processes, e.g. a retry while an orphaned worker still runs;
 * looks at the folder (:func:`folder_state`): a finished run of the same
   configuration is skipped, a killed or failed one with a checkpoint is
-  resumed (:func:`~tcallus.healing.runner.run_to_folder` with
+  resumed (:func:`~tcallus.io.run_folder.run_to_folder` with
   ``resume=True``: no day is duplicated), anything else is cleared and
   restarted;
 * records each attempt (worker, pid, start, seconds, status, error) in
@@ -73,7 +73,7 @@ def folder_state(folder: Path, config_hash: str) -> str:
     a usable checkpoint (killed before day 0 ended). ``changed``: a run of
     another configuration (the sweep file changed).
     """
-    from ..healing.checkpoint import CHECKPOINT, CheckpointError, checkpoint_config_hash
+    from ..io.checkpoint import CHECKPOINT, CheckpointError, checkpoint_config_hash
 
     folder = Path(folder)
     has_run = any((folder / n).exists() for n in ("config.toml", "history.csv", "summary.json",
@@ -115,7 +115,7 @@ def read_record(folder: Path) -> dict:
 
 
 def write_record(folder: Path, record: dict) -> None:
-    from ..healing.output import atomic_write_text
+    from ..io.writers import atomic_write_text
 
     atomic_write_text(Path(folder) / CASE_RECORD, json.dumps(record, indent=2) + "\n")
 
@@ -143,7 +143,7 @@ def case_lock(folder: Path, on_wait=None):
 
 
 def stop_checker(event_name: str | None, every: float = 1.0):
-    """``should_stop`` for :func:`~tcallus.healing.runner.run_to_folder` in a Dask task:
+    """``should_stop`` for :func:`~tcallus.io.run_folder.run_to_folder` in a Dask task:
     SIGTERM once the client has set the Dask ``Event`` ``event_name`` (checked at
     most every ``every`` seconds; None without a name or outside a worker)."""
     if not event_name or _worker() is None:
@@ -278,8 +278,8 @@ def run_case(payload: dict) -> dict:
 
 
 def _run(config, folder: Path, payload: dict, resume: bool, should_stop=None) -> dict:
-    from ..healing.checkpoint import CheckpointError
-    from ..healing.runner import run_to_folder
+    from ..io.checkpoint import CheckpointError
+    from ..io.run_folder import run_to_folder
 
     kw = dict(command_line=payload.get("command_line", ""), quiet=True, label=payload["case"],
               should_stop=should_stop)

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
-from .geometry import REGION_NAMES, CallusModel
+from ..healing.geometry import REGION_NAMES, CallusModel
 
 REGION_COLOURS = {
     0: "#ffffff",  # void

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .output import atomic_write_bytes
-from .simulation import RESERVED_NAMES, HealingState
+from ..healing.simulation import RESERVED_NAMES, HealingState
+from .writers import atomic_write_bytes
 
 CHECKPOINT = Path("state") / "checkpoint.npz"
 FORMAT_VERSION = 2

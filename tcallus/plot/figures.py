@@ -20,8 +20,8 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from . import geometry as geo
-from .regulation import FRACTION_NAMES
+from ..healing import geometry as geo
+from ..healing.regulation import FRACTION_NAMES
 
 TISSUE_COLOURS = {
     "granulation": "#f2c6c2",

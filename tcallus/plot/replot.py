@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..healing.regulation import FRACTION_NAMES
+from ..io.writers import read_history
 from . import figures
-from .output import read_history
-from .regulation import FRACTION_NAMES
 
 log = logging.getLogger(__name__)
 

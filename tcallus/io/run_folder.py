@@ -1,6 +1,6 @@
 """Run one healing scenario into a run folder (the ``tcallus run`` job).
 
-Creates the folder layout of :mod:`tcallus.healing.output`, wires the
+Creates the folder layout of :mod:`tcallus.io.writers`, wires the
 observers (history, fields, checkpoint, progress) to
 :class:`HealingSimulation`, and writes the summary and figures at the end.
 The summary's ``status`` is ``running`` while days are being computed,
@@ -19,13 +19,13 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, signal_of
-from ..io.lock import folder_lock
-from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
+from ..healing.preflight import check_run
+from ..healing.simulation import HealingSimulation
 from ..runtime import cpu_threads, current_arch, requested_arch
-from .preflight import check_run
-from .output import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
-                     write_pvd, write_summary)
-from .simulation import HealingSimulation
+from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
+from .lock import folder_lock
+from .writers import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
+                      write_pvd, write_summary)
 
 log = logging.getLogger(__name__)
 
@@ -161,15 +161,12 @@ class StopCheck:
 
 
 def write_figures(folder: Path, sim: HealingSimulation, label: str) -> None:
-    from .geometry_plot import plot_regions
-    from .replot import replot, saved_days
+    """The run's figures from its saved files (:func:`tcallus.plot.replot.replot`:
+    the map days and z range from config.toml), and the regions of the model."""
+    from ..plot.regions import plot_regions
+    from ..plot.replot import replot
 
-    days = saved_days(folder)
-    want = [d for d in sim.config.output.map_days if d in days]
-    if days and days[-1] not in want:
-        want.append(days[-1])
-    replot(folder, map_days=want, title=label,
-           z_max=min(sim.grid.z_nodes[-1], 2.5 * sim.config.geometry.external_callus_half_length))
+    replot(folder, title=label)
     plot_regions(sim.geometry, Path(folder) / "figures" / "regions.png",
                  origin=None if sim.origin == "instant" else sim.origin)
 
