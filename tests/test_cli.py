@@ -87,3 +87,24 @@ def test_absent_gpu_is_one_warning_and_the_arch_used_is_recorded(tmp_path):
     if s["arch"] == "cpu":  # no CUDA on this machine: one line says so, nothing else
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and "--arch cuda" in lines[0] and "CPU" in lines[0], r.stderr
+
+
+def test_run_full_output_sets_output_full(monkeypatch, tmp_path):
+    """``tcallus run --full-output`` = ``--set output.full=true`` (every day, float64)."""
+    import tcallus.cli as tcli
+    import tcallus.io.run_folder as rf
+
+    seen = {}
+
+    def fake_run(cfg, out, **kw):
+        seen["full"] = cfg.output.full
+        raise SystemExit(0)
+
+    monkeypatch.setattr(tcli.run, "setup_logging", lambda args, folder=None: None)
+    monkeypatch.setattr(tcli.run, "init_runtime", lambda args, config=None: None)
+    monkeypatch.setattr(rf, "run_to_folder", fake_run)
+    for flags, full in ((["--full-output"], True), ([], False)):
+        args = tcli.build_parser().parse_args(["run", *flags, "--out", str(tmp_path / str(full))])
+        with pytest.raises(SystemExit):
+            args.fn(args)
+        assert seen["full"] is full

@@ -219,7 +219,7 @@ def test_internal_error_is_one_line_with_the_log_path(monkeypatch, capsys, tmp_p
     def broken(args):
         raise ValueError("an internal ValueError is a bug, not bad input")
 
-    monkeypatch.setattr(tcli, "cmd_config", broken)
+    monkeypatch.setattr(tcli.config, "cmd_config", broken)
     assert tcli.main(["config"]) == tcli.EXIT_INTERNAL
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "internal error" in err and "Traceback" not in err

@@ -181,7 +181,7 @@ def test_case_task_returns_a_failure_instead_of_raising(tmp_path):
 # CLI (no cluster needed)
 # ---------------------------------------------------------------------------
 def sweep_cli(*args):
-    return subprocess.run([sys.executable, "-m", "tcallus.sweep.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "tcallus.cli", "sweep", *args], capture_output=True,
                           text=True, timeout=300)
 
 
@@ -198,8 +198,8 @@ def test_cli_dry_run_and_clear_errors(tmp_path):
 
 
 def test_cli_without_dask_says_how_to_install_it(tmp_path):
-    code = ("import sys; sys.modules['distributed'] = None; from tcallus.sweep.cli import main; "
-            f"sys.exit(main([{str(EX / 'sweep_gap_load.toml')!r}, '--out', {str(tmp_path)!r}]))")
+    code = ("import sys; sys.modules['distributed'] = None; from tcallus.cli import main; "
+            f"sys.exit(main(['sweep', {str(EX / 'sweep_gap_load.toml')!r}, '--out', {str(tmp_path)!r}]))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "pip install 'tcallus[sweep]'" in r.stderr and "Traceback" not in r.stderr

@@ -8,7 +8,7 @@
 * :mod:`~tcallus.sweep.engine`: the client side, a ``dask.distributed`` local
   cluster or an existing scheduler, progress, ``results.csv``.
 * :mod:`~tcallus.sweep.results`: rows and figures of the study.
-* :mod:`~tcallus.sweep.cli`: the ``sweep`` subcommand.
+* the ``sweep`` subcommand is :mod:`tcallus.cli.sweep`.
 
 Dask is an optional extra (``pip install 'tcallus[sweep]'``); only
 :func:`run_sweep` needs it.

@@ -1,8 +1,5 @@
-"""What the command-line entry points share: logging set-up and the exit codes.
-
-Used by :mod:`tcallus.cli` (``tcallus ...``) and :mod:`tcallus.sweep.cli`
-(``python -m tcallus.sweep.cli``), so neither imports the other's private
-names (no import cycle).
+"""What the subcommands share: the config and compute flags, logging set-up,
+the exit codes and the handler that maps a subcommand's end to one.
 
 Exit codes: 0 done; :data:`EXIT_FAILED` (1) the run failed (solver,
 simulation, writing the run folder); :data:`EXIT_INPUT` (2) bad input
@@ -14,6 +11,7 @@ traceback (the run's ``tcallus.log``, or ``$TMPDIR/tcallus-crash-*.log``).
 """
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 import shlex
@@ -21,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import __version__
-from .errors import InputError
+from .. import __version__
+from ..errors import InputError
 
 log = logging.getLogger("tcallus")
 
@@ -31,6 +29,53 @@ EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL = 1, 2, 70
 
 def command_line() -> str:
     return "tcallus " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def add_config_flags(p: argparse.ArgumentParser) -> None:
+    """``--preset``, ``--config``, ``--set``: the configuration of a subcommand."""
+    from ..config import PRESETS
+
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                   help="a named scenario of the paper, applied before --config and --set")
+    p.add_argument("--config", type=Path, help="TOML file with config overrides")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one config key (repeatable)")
+
+
+def add_compute_flags(p: argparse.ArgumentParser) -> None:
+    """``--arch``, ``--threads``, ``-q``, ``-v``: a subcommand that computes."""
+    p.add_argument("--arch", default=None, help="Taichi backend: cpu, cuda, vulkan, metal, opengl, gpu")
+    p.add_argument("--threads", type=int, default=None,
+                   help="CPU threads of the Taichi kernels, processes of the direct "
+                        "solver's elimination tree, and (1) no background writer (default: "
+                        "all cores; the tree from 20,000 unknowns, i.e. level >= 1)")
+    add_log_flags(p)
+
+
+def add_log_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+
+
+def load(args, extra_sets=()):
+    """The resolved config of ``--preset``, ``--config``, ``--set`` and ``extra_sets``."""
+    from ..config import load_config
+
+    return load_config(args.config, list(args.sets) + list(extra_sets),
+                       preset=getattr(args, "preset", None))
+
+
+def init_runtime(args, config=None) -> None:
+    """Taichi on ``--arch`` / ``--threads``, else the config's ``runtime`` section."""
+    from .. import runtime
+
+    arch = args.arch or (config.runtime.arch if config is not None else "cpu")
+    if args.threads is not None and args.threads < 0:
+        raise InputError(f"--threads {args.threads}: must be >= 0 (0 = all cores)")
+    threads = args.threads if args.threads is not None else (
+        config.runtime.threads if config is not None else 0)
+    threads = threads or None  # 0 = all cores
+    runtime.init(arch=arch, threads=threads)
 
 
 def setup_logging(args, folder: Path | None = None) -> None:
@@ -90,7 +135,7 @@ def run_handler(args) -> int:
     """Run the parsed subcommand ``args.fn(args)`` with SIGINT/SIGTERM/SIGHUP
     routed to :class:`~tcallus.errors.RunInterrupted` and map its end to an
     exit code (module docstring): one line on stderr instead of a traceback."""
-    from .io import signals
+    from ..io import signals
 
     installed = signals.install()
     try:
@@ -98,7 +143,7 @@ def run_handler(args) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP (tcallus.io.signals)
         import signal
 
-        from .errors import signal_of
+        from ..errors import signal_of
 
         num = signal_of(exc)
         folder = getattr(args, "_folder", None)
@@ -108,9 +153,9 @@ def run_handler(args) -> int:
         print(f"tcallus: interrupted by {signal.Signals(num).name}{hint}", file=sys.stderr)
         return 128 + num
     except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
-        from .io.run_folder import RunIOError
-        from .healing.simulation import SimulationError
-        from .linsolve.base import SolverError
+        from ..healing.simulation import SimulationError
+        from ..io.run_folder import RunIOError
+        from ..linsolve.base import SolverError
 
         if isinstance(exc, (SolverError, SimulationError, RunIOError)):
             print(f"tcallus: run failed: {exc}", file=sys.stderr)

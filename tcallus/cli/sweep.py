@@ -1,24 +1,22 @@
-"""``tcallus sweep SWEEP.toml --out DIR``: a parameter study on Dask.
+"""``tcallus sweep SWEEP.toml --out DIR``: a parameter study on Dask
+(:mod:`tcallus.sweep`).
 
-``tcallus.cli.build_parser`` calls :func:`add_parser`; the subcommand's
-handler is :func:`cmd_sweep`. Importing this module does not import Dask
-(``tcallus --help`` works without the ``sweep`` extra). Standalone:
-``python -m tcallus.sweep.cli SWEEP.toml --out DIR``.
+Importing this module does not import Dask (``tcallus --help`` works without
+the ``sweep`` extra).
 """
 from __future__ import annotations
 
 import argparse
 import logging
-import shlex
 import sys
 from pathlib import Path
 
-from ..cli_common import run_handler, setup_logging
+from .common import add_log_flags, command_line, setup_logging
 
 log = logging.getLogger("tcallus")
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
+def add_parsers(subparsers) -> argparse.ArgumentParser:
     """Register the ``sweep`` subcommand on ``subparsers`` (``ap.add_subparsers()``)."""
     p = subparsers.add_parser(
         "sweep", help="parameter study: many runs from a sweep file, on a Dask cluster",
@@ -48,8 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="skip the sweep figures")
     p.add_argument("--dry-run", action="store_true",
                    help="validate the sweep file, list the cases and their folder states; run nothing")
-    p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_log_flags(p)
     p.set_defaults(fn=cmd_sweep)
     return p
 
@@ -64,7 +61,7 @@ def _fmt(x) -> str:
 
 def format_table(spec, rows) -> str:
     """Plain-text table of the cases: varied values, IFS, healing and bridging days, status."""
-    from .spec import format_value
+    from ..sweep.spec import format_value
 
     heads = [*spec.keys, "IFS day0", "IFS<0.01", "bridged", "status", "s"]
     body = []
@@ -87,8 +84,8 @@ def _quiet_dask(record: logging.LogRecord) -> bool:
 
 def cmd_sweep(args) -> int:
     """Handler of ``tcallus sweep``: 0 if every case finished, 1 if any failed, 2 on bad input."""
-    from .engine import SweepEngineError, plan, run_sweep
-    from .spec import load_sweep
+    from ..sweep.engine import SweepEngineError, plan, run_sweep
+    from ..sweep.spec import load_sweep
 
     spec = load_sweep(args.sweep_file, overrides=args.sets)  # SweepError (a ValueError): exit 2
     if args.threads is not None and args.threads < 1:
@@ -107,13 +104,12 @@ def cmd_sweep(args) -> int:
     if not args.verbose:  # Dask's own INFO lines (scheduler, nannies) only with -v
         for h in logging.getLogger().handlers:
             h.addFilter(_quiet_dask)
-    cmdline = "tcallus " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         res = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                         threads=args.threads, arch=args.arch, retries=args.retries,
                         rerun_changed=args.rerun_changed, quiet=args.quiet,
                         figures=not args.no_figures, dashboard=args.dashboard,
-                        command_line=cmdline)
+                        command_line=command_line())
     except SweepEngineError as exc:
         print(f"tcallus: error: {exc}", file=sys.stderr)
         return 2
@@ -128,16 +124,3 @@ def cmd_sweep(args) -> int:
                   file=sys.stderr)
     return 0 if res.ok else 1
 
-
-def main(argv=None) -> int:
-    """``python -m tcallus.sweep.cli ...`` = ``tcallus sweep ...`` (one code path)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] != "sweep":
-        argv = ["sweep", *argv]
-    ap = argparse.ArgumentParser(prog="tcallus")
-    add_parser(ap.add_subparsers(dest="cmd", required=True))
-    return run_handler(ap.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,101 @@
+"""``tcallus run`` (one healing run into a run folder) and ``tcallus reproduce``
+(the paper's five cell-origin scenarios, their table and figures)."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..errors import InputError
+from .common import add_compute_flags, add_config_flags, command_line, init_runtime, load, setup_logging
+
+
+def add_parsers(sub) -> None:
+    """Register ``run`` and ``reproduce`` on ``sub`` (``ap.add_subparsers()``)."""
+    p = sub.add_parser("run", help="run one healing simulation (default: the paper's model, all origins)")
+    add_config_flags(p)
+    add_compute_flags(p)
+    p.add_argument("--origin", help="cell origin: soft_tissue, periosteum, marrow, all, instant")
+    p.add_argument("--days", type=int, help="maximum number of days (model.max_days)")
+    p.add_argument("--out", type=Path, help="run folder (default runs/ORIGIN-TIMESTAMP)")
+    p.add_argument("--full-output", action="store_true",
+                   help="save the fields of every day at full precision (float64 npz and vtu "
+                        "each day; output.full=true) instead of the lean default (some days, "
+                        "float32)")
+    p.add_argument("--resume", type=Path, metavar="DIR",
+                   help="continue the run in DIR from its last finished day")
+    p.add_argument("--allow-config-change", action="store_true",
+                   help="with --resume: accept --config/--set changes (recorded in the folder)")
+    p.set_defaults(fn=cmd_run)
+
+    p = sub.add_parser("reproduce", help="the paper's five cell-origin scenarios and figures")
+    add_config_flags(p)
+    add_compute_flags(p)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--days", type=int)
+    p.add_argument("--scenarios", nargs="+", help="subset of soft_tissue periosteum marrow all instant")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="scenarios run in parallel worker processes (default: CPU cores on cpu, 1 on GPUs)")
+    p.set_defaults(fn=cmd_reproduce)
+
+
+def cmd_run(args) -> int:
+    extra = []
+    if args.origin:
+        extra.append(f"model.origin={args.origin}")
+    if args.days is not None:
+        extra.append(f"model.max_days={args.days}")
+    if args.full_output:
+        extra.append("output.full=true")
+    if args.resume:
+        out = args.resume
+        if not (out / "config.toml").exists():
+            raise InputError(f"--resume {out}: no config.toml (not a tcallus run folder)")
+        if args.config or args.preset:
+            raise InputError("--resume takes the run's own config.toml; change single keys "
+                             "with --set (and --allow-config-change), not --config/--preset")
+        cfg = None
+        if args.sets or extra:  # on top of the run's own configuration
+            from ..config import load_config
+
+            cfg = load_config(out / "config.toml", list(args.sets) + extra)
+    else:
+        cfg = load(args, extra)
+        out = args.out or Path("runs") / f"{cfg.model.origin}-{time.strftime('%Y%m%d-%H%M%S')}"
+    from ..io.lock import folder_lock
+
+    args._folder = out
+    # the writer lock first: a second writer stops before it writes even a log line
+    with folder_lock(out, command=command_line()):
+        if args.resume:
+            from ..config import load_config
+
+            cfg_for_runtime = cfg if cfg is not None else load_config(out / "config.toml")
+        else:
+            cfg_for_runtime = cfg
+        setup_logging(args, out)
+        init_runtime(args, cfg_for_runtime)
+        from ..io.run_folder import run_to_folder
+
+        oc = run_to_folder(cfg, out, command_line=command_line(), quiet=args.quiet,
+                           resume=bool(args.resume), allow_config_change=args.allow_config_change)
+    s = oc.summary
+    print(f"run folder: {out}")
+    fmt = lambda x: "-" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x))  # noqa: E731
+    print(f"days run {s['days_run']}, initial IFS {fmt(s['ifs_initial'])}, final IFS {fmt(s['ifs_final'])}, "
+          f"IFS < 0.01 on day {fmt(s['day_ifs_below_0.01'])}, bridging day {fmt(s['bridging_day'])}")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    extra = [f"model.max_days={args.days}"] if args.days is not None else []
+    cfg = load(args, extra)
+    setup_logging(args, args.out)
+    init_runtime(args, cfg)
+    from ..healing.reproduce import SCENARIOS, format_table, reproduce
+
+    t0 = time.perf_counter()
+    res = reproduce(cfg, args.out, command_line=command_line(), quiet=args.quiet,
+                    scenarios=args.scenarios or SCENARIOS, jobs=args.jobs)
+    print(format_table(res))
+    print(f"wall time {time.perf_counter() - t0:.1f} s; results in {args.out}")
+    return 0
