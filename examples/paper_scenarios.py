@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tcallus import runtime
 from tcallus.config import Config
-from tcallus.healing.reproduce import SCENARIOS, format_table, reproduce
+from tcallus.studies.reproduce import SCENARIOS, format_table, reproduce
 
 
 def main(out="runs/paper", overrides: dict | None = None, scenarios=SCENARIOS) -> dict:

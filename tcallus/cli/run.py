@@ -91,7 +91,7 @@ def cmd_reproduce(args) -> int:
     cfg = load(args, extra)
     setup_logging(args, args.out)
     init_runtime(args, cfg)
-    from ..healing.reproduce import SCENARIOS, format_table, reproduce
+    from ..studies.reproduce import SCENARIOS, format_table, reproduce
 
     t0 = time.perf_counter()
     res = reproduce(cfg, args.out, command_line=command_line(), quiet=args.quiet,

@@ -25,11 +25,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..healing.cells import ORIGINS as SCENARIOS  # the paper's five scenarios: one per origin
+from ..healing.regulation import FRACTION_NAMES
 from ..io.writers import read_history
 from ..plot import figures
 from ..plot.replot import saved_days
-from .cells import ORIGINS as SCENARIOS  # the paper's five scenarios: one per origin
-from .regulation import FRACTION_NAMES
 
 log = logging.getLogger(__name__)
 
