@@ -177,7 +177,7 @@ def test_range_message_names_key_value_range_unit():
     ("tissues.cartilage.nu", 0.5, r"must be in \(-1, 0\.5\)"),
     ("tissues.cartilage.nu", -1, r"must be in \(-1, 0\.5\)"),
     ("tissues.granulation.E", -2.0, r"must be > 0 \(MPa\)"),
-    ("tissues.cortical_bone.porosity", 0, r"must be in \(0, 1\)"),
+    ("tissues.cortical_bone.porosity", 0, r"must be in \[0.001, 1\)"),
     ("tissues.mature_bone.permeability", 0, r"must be > 0 \(m\^4/\(N s\)\)"),
     ("solver.rtol", 1e-2, r"must be in \(0, 0\.01\)"),
     ("solver.max_iterations", 0, r"must be >= 1"),
