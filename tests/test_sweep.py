@@ -198,8 +198,10 @@ def test_cli_dry_run_and_clear_errors(tmp_path):
 
 
 def test_cli_without_dask_says_how_to_install_it(tmp_path):
+    """Without Dask a sweep runs on the local pool; only --scheduler really needs Dask."""
     code = ("import sys; sys.modules['distributed'] = None; from tcallus.cli import main; "
-            f"sys.exit(main(['sweep', {str(EX / 'sweep_gap_load.toml')!r}, '--out', {str(tmp_path)!r}]))")
+            f"sys.exit(main(['sweep', {str(EX / 'sweep_gap_load.toml')!r}, '--out', {str(tmp_path)!r}, "
+            "'--scheduler', 'tcp://127.0.0.1:8786']))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "pip install 'tcallus[sweep]'" in r.stderr and "Traceback" not in r.stderr

@@ -2,6 +2,7 @@
 (the paper's five cell-origin scenarios, their table and figures)."""
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -34,7 +35,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--days", type=int)
     p.add_argument("--scenarios", nargs="+", help="subset of soft_tissue periosteum marrow all instant")
     p.add_argument("--jobs", type=int, default=None,
-                   help="scenarios run in parallel worker processes (default: CPU cores on cpu, 1 on GPUs)")
+                   help="scenarios run in parallel worker processes (default: CPU cores on cpu, 1 on "
+                        "GPUs: one after another in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the scenarios on the Dask cluster of this scheduler (needs Dask)")
     p.set_defaults(fn=cmd_reproduce)
 
 
@@ -92,10 +96,16 @@ def cmd_reproduce(args) -> int:
     setup_logging(args, args.out)
     init_runtime(args, cfg)
     from ..studies.reproduce import SCENARIOS, format_table, reproduce
+    from ..studies.runner import RunnerError
 
     t0 = time.perf_counter()
-    res = reproduce(cfg, args.out, command_line=command_line(), quiet=args.quiet,
-                    scenarios=args.scenarios or SCENARIOS, jobs=args.jobs)
+    try:
+        res = reproduce(cfg, args.out, command_line=command_line(), quiet=args.quiet,
+                        scenarios=args.scenarios or SCENARIOS, jobs=args.jobs,
+                        scheduler=args.scheduler)
+    except RunnerError as exc:  # --scheduler without Dask, or no connection
+        print(f"tcallus: error: {exc}", file=sys.stderr)
+        return 2
     print(format_table(res))
     print(f"wall time {time.perf_counter() - t0:.1f} s; results in {args.out}")
     return 0

@@ -1,5 +1,6 @@
-"""``tcallus sweep SWEEP.toml --out DIR``: a parameter study on Dask
-(:mod:`tcallus.sweep`).
+"""``tcallus sweep SWEEP.toml --out DIR``: a parameter study on the study runner
+(:mod:`tcallus.sweep`, :mod:`tcallus.studies.runner`): Dask when it imports, else a
+local process pool.
 
 Importing this module does not import Dask (``tcallus --help`` works without
 the ``sweep`` extra).
@@ -19,20 +20,22 @@ log = logging.getLogger("tcallus")
 def add_parsers(subparsers) -> argparse.ArgumentParser:
     """Register the ``sweep`` subcommand on ``subparsers`` (``ap.add_subparsers()``)."""
     p = subparsers.add_parser(
-        "sweep", help="parameter study: many runs from a sweep file, on a Dask cluster",
+        "sweep", help="parameter study: many runs from a sweep file, on worker processes or Dask",
         description="Run every case of a sweep file (grid, list or Latin hypercube of config "
-                    "keys) as its own run folder under --out, in Dask worker processes. "
-                    "Re-running the same command skips finished cases, resumes killed ones and "
-                    "retries failed ones. Needs the extra: pip install 'tcallus[sweep]'.")
+                    "keys) as its own run folder under --out, in worker processes: on Dask "
+                    "when it is installed (pip install 'tcallus[sweep]'), else on a local "
+                    "process pool. Re-running the same command skips finished cases, resumes "
+                    "killed ones and retries failed ones.")
     p.add_argument("sweep_file", type=Path, metavar="SWEEP.toml", help="the sweep file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="sweep folder: one run folder per case, results.csv, figures/")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config key of every case (not a varied key; repeatable)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running Dask scheduler (default: a local cluster)")
+                   help="address of a running Dask scheduler (needs Dask; default: a local Dask "
+                        "cluster, or a local process pool without Dask)")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="worker processes of the local cluster (default: cores / --threads)")
+                   help="worker processes of the local cluster or pool (default: cores / --threads)")
     p.add_argument("--threads", type=int, default=1, metavar="T",
                    help="Taichi CPU threads per worker (default 1)")
     p.add_argument("--arch", default=None,

@@ -6,19 +6,22 @@ folder under DIR), then writes montages like the paper's figures
 ``reproduce.json`` with each scenario's initial IFS, day IFS < 0.01 and
 bridging day next to the paper's statements.
 
-Scenarios are independent: with ``jobs > 1`` they run in that many worker
-processes (spawned, one Taichi runtime each, one CPU thread each). The
+Each scenario is a case of the study runner (:mod:`tcallus.studies.runner`,
+the one ``tcallus sweep`` uses): with ``jobs > 1`` they run in that many
+worker processes of a local pool (spawned, one Taichi runtime each, one CPU
+thread each), with ``scheduler`` on a Dask cluster, with ``jobs = 1`` one
+after another in this process. A rerun skips the scenario folders that hold
+a finished run of the same configuration and resumes killed ones. The
 montages are built from the run folders on disk, so they are the same
 whichever way the scenarios ran.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -42,19 +45,6 @@ PAPER = {
 }
 
 
-def _run_one(config_dict: dict, out: str, command_line: str, quiet: bool, label: str,
-             arch: str | None, threads: int | None) -> dict:
-    """One scenario; also the worker-process entry point."""
-    from .. import runtime
-    from ..config import Config
-    from ..io.run_folder import run_to_folder
-
-    if arch is not None:  # worker process: its own runtime
-        runtime.init(arch=arch, threads=threads)
-    cfg = Config.from_dict(config_dict)
-    return run_to_folder(cfg, Path(out), command_line=command_line, quiet=quiet, label=label).summary
-
-
 def default_jobs(n_scenarios: int) -> int:
     from .. import runtime
 
@@ -64,31 +54,58 @@ def default_jobs(n_scenarios: int) -> int:
 
 
 def reproduce(config, out: Path, command_line: str = "", quiet: bool = False,
-              scenarios=SCENARIOS, jobs: int | None = None) -> dict:
-    out = Path(out)
+              scenarios=SCENARIOS, jobs: int | None = None, scheduler: str | None = None) -> dict:
+    """Run ``scenarios`` into ``out/<scenario>`` on the study runner, then the table and figures.
+
+    ``jobs``: worker processes of the local pool (default :func:`default_jobs`;
+    1 runs the scenarios one after another in this process, with its Taichi
+    runtime). ``scheduler``: the address of a Dask scheduler instead (needs
+    Dask). A finished scenario folder of the same configuration is skipped, a
+    killed one resumed, one of another configuration replaced.
+    """
+    from .runner import StudyCase, StudyProgress, run_cases
+
+    out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     scenarios = list(scenarios)
     jobs = default_jobs(len(scenarios)) if jobs is None else int(jobs)
     if jobs < 1:
         raise ValueError(f"jobs={jobs}: must be >= 1")
     t0 = time.perf_counter()
-    summaries: dict[str, dict] = {}
-    cfgs = {n: config.replace(**{"model.origin": n}) for n in scenarios}
-    if jobs == 1:
-        for name in scenarios:
-            log.info("scenario %s", name)
-            summaries[name] = _run_one(cfgs[name].to_dict(), str(out / name), command_line, quiet,
-                                       name, None, None)
-    else:
-        log.info("running %d scenarios in %d worker processes", len(scenarios), jobs)
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as ex:
-            futs = {ex.submit(_run_one, cfgs[n].to_dict(), str(out / n), command_line, True, n,
-                              "cpu", 1): n for n in scenarios}
-            for f in as_completed(futs):
-                name = futs[f]
-                summaries[name] = f.result()
-                log.info("scenario %s done: IFS < 0.01 on day %s", name,
-                         summaries[name]["day_ifs_below_0.01"])
+    cases = [StudyCase(n, config.replace(**{"model.origin": n}), out / n) for n in scenarios]
+    results: dict[str, dict] = {}
+    progress = StudyProgress(len(cases), quiet=quiet, label="reproduce")
+
+    def on_result(name, res):
+        results[name] = res
+        progress.end(name, res["status"], res.get("seconds"), res.get("error") or "")
+        log.info("scenario %s %s: IFS < 0.01 on day %s", name,
+                 "skipped (finished earlier)" if res.get("action") == "skipped" else res["status"],
+                 res.get("summary", {}).get("day_ifs_below_0.01"))
+
+    in_process = jobs == 1 and not scheduler
+    if not in_process:
+        log.info("running %d scenarios in %s", len(scenarios),
+                 f"worker processes of {scheduler}" if scheduler else f"{jobs} worker processes")
+    own: list = []
+    try:
+        run_cases(cases, on_result, backend="dask" if scheduler else "local", scheduler=scheduler,
+                  workers=jobs, threads=None if in_process else 1, arch=None if in_process else "cpu",
+                  rerun_changed=True, command_line=command_line, progress=progress,
+                  label="reproduce", case_command_line=False, in_process=in_process,
+                  quiet=quiet, own=own)
+    finally:
+        progress.close()
+        for obj in own:
+            with contextlib.suppress(Exception):
+                obj.close()
+    bad = [f"{n}: {r['status']}{' (' + r['error'] + ')' if r.get('error') else ''}"
+           for n, r in results.items() if r["status"] != "finished"]
+    if bad:
+        from ..healing.simulation import SimulationError
+
+        raise SimulationError("reproduce: not every scenario finished: " + "; ".join(bad))
+    summaries = {n: results[n]["summary"] for n in scenarios}
     wall = time.perf_counter() - t0
     table = []
     t_soft = summaries.get("soft_tissue", {}).get("day_ifs_below_0.01")

@@ -1,7 +1,8 @@
-"""Worker side of a sweep: one case into its own run folder, in a worker process.
+"""Worker side of a study: one case into its own run folder, in a worker process.
 
-:func:`run_case` is the task the client submits. It runs in a Dask worker
-process (or directly, for a serial run), and
+:func:`run_case` is the task the study runner (:mod:`tcallus.studies.runner`)
+submits, for ``tcallus sweep`` and ``tcallus reproduce``. It runs in a worker
+of the local process pool or of Dask (or directly, for a serial run), and
 
 * initialises Taichi once per process (:func:`ensure_runtime`);
 * takes the run folder's writer lock (:mod:`tcallus.io.lock`, the one
@@ -21,8 +22,9 @@ process (or directly, for a serial run), and
   event (the client got SIGINT/SIGTERM/SIGHUP): ``status = "interrupted"``,
   resumable like any interrupted run.
 
-Start and end of each attempt are posted to the client as Dask events on
-topic :data:`TOPIC` (the progress bar's "running" count).
+Start and end of each attempt are posted to the client (the progress bar's
+"running" count): as Dask events on topic :data:`TOPIC`, or on the local
+pool's queue (:func:`set_local_channel`).
 """
 from __future__ import annotations
 
@@ -142,17 +144,32 @@ def case_lock(folder: Path, on_wait=None):
         yield
 
 
+#: the local process pool's stop event and event queue (:func:`set_local_channel`)
+_LOCAL: dict = {"stop": None, "events": None}
+
+
+def set_local_channel(stop=None, events=None) -> None:
+    """In a worker of the local process pool (:mod:`tcallus.studies.runner`): the
+    ``multiprocessing`` Event that stops the cases and the Queue that takes the
+    start/end events (in a Dask worker these are a Dask Event and Dask events)."""
+    _LOCAL.update(stop=stop, events=events)
+
+
 def stop_checker(event_name: str | None, every: float = 1.0):
-    """``should_stop`` for :func:`~tcallus.io.run_folder.run_to_folder` in a Dask task:
-    SIGTERM once the client has set the Dask ``Event`` ``event_name`` (checked at
-    most every ``every`` seconds; None without a name or outside a worker)."""
-    if not event_name or _worker() is None:
-        return None
+    """``should_stop`` for :func:`~tcallus.io.run_folder.run_to_folder` in a worker:
+    SIGTERM once the client has set the stop event: the local pool's
+    ``multiprocessing`` Event, or the Dask ``Event`` ``event_name`` (checked at
+    most every ``every`` seconds); None outside a worker."""
     import signal
 
-    from distributed import Event
+    if _LOCAL["stop"] is not None:
+        is_set = _LOCAL["stop"].is_set
+    elif not event_name or _worker() is None:
+        return None
+    else:
+        from distributed import Event
 
-    ev = Event(event_name)
+        is_set = Event(event_name).is_set
     last = [0.0, False]
 
     def should_stop():
@@ -160,7 +177,7 @@ def stop_checker(event_name: str | None, every: float = 1.0):
         if not last[1] and now - last[0] >= every:
             last[0] = now
             with contextlib.suppress(Exception):  # the client is gone: keep running
-                last[1] = bool(ev.is_set())
+                last[1] = bool(is_set())
         return int(signal.SIGTERM) if last[1] else None
 
     return should_stop
@@ -194,6 +211,10 @@ def _worker():
 
 
 def _post(msg: dict) -> None:
+    if _LOCAL["events"] is not None:
+        with contextlib.suppress(Exception):
+            _LOCAL["events"].put(msg)
+        return
     w = _worker()
     if w is not None:
         with contextlib.suppress(Exception):
@@ -206,7 +227,10 @@ def run_case(payload: dict) -> dict:
     ``payload``: ``case`` (name), ``folder`` (absolute path), ``config`` (the
     case's :meth:`Config.to_dict`), ``arch``, ``threads`` (Taichi, this
     process), ``command_line`` and ``rerun_changed`` (clear a folder holding
-    another configuration instead of failing).
+    another configuration instead of failing); for a case run in the
+    caller's process: ``init_runtime`` (False: use this process's Taichi
+    runtime), ``quiet`` (False: the run's progress) and ``raise_interrupt``
+    (re-raise a signal's ``KeyboardInterrupt`` once the attempt is recorded).
 
     Returns ``{"case", "status": finished|failed, "action":
     skipped|ran|resumed|restarted, "error", "seconds", "worker", "pid",
@@ -251,16 +275,17 @@ def run_case(payload: dict) -> dict:
         record["attempts"].append(attempt)
         write_record(folder, record)
         _post({"case": name, "event": "start", "action": action, **where})
-        status, error, summary = "failed", None, {}
+        status, error, summary, interrupt = "failed", None, {}, None
         try:
-            ensure_runtime(payload.get("arch") or config.runtime.arch, payload.get("threads", 1))
+            if payload.get("init_runtime", True):
+                ensure_runtime(payload.get("arch") or config.runtime.arch, payload.get("threads", 1))
             with _case_log(folder):
                 summary = _run(config, folder, payload, resume=state == "resumable",
                                should_stop=should_stop)
             status = summary.get("status", "failed")
             error = summary.get("error")
-        except KeyboardInterrupt:  # the sweep was stopped (SIGTERM/SIGINT at the client)
-            status, summary = "interrupted", read_summary(folder)
+        except KeyboardInterrupt as exc:  # the sweep was stopped (SIGTERM/SIGINT at the client)
+            status, summary, interrupt = "interrupted", read_summary(folder), exc
             log.info("case %s interrupted after day %s", name, summary.get("days_run"))
         except Exception as exc:  # noqa: BLE001 - recorded and returned: the sweep goes on
             error = f"{type(exc).__name__}: {exc}"
@@ -273,6 +298,8 @@ def run_case(payload: dict) -> dict:
         attempt.update(finished=_now(), seconds=round(seconds, 3), status=status, error=error)
         write_record(folder, record)
         _post({"case": name, "event": "end", "status": status, **where})
+        if interrupt is not None and payload.get("raise_interrupt"):
+            raise interrupt  # in the caller's process: the caller stops too
         out.update(status=status, action=action, error=error, seconds=seconds, summary=summary)
         return out
 
@@ -281,7 +308,8 @@ def _run(config, folder: Path, payload: dict, resume: bool, should_stop=None) ->
     from ..io.checkpoint import CheckpointError
     from ..io.run_folder import run_to_folder
 
-    kw = dict(command_line=payload.get("command_line", ""), quiet=True, label=payload["case"],
+    kw = dict(command_line=payload.get("command_line", ""), quiet=payload.get("quiet", True),
+              label=payload["case"],
               should_stop=should_stop)
     if resume:
         try:
