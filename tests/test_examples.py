@@ -42,3 +42,25 @@ def test_read_run_folder(tmp_path):
     load("load_study").main(tmp_path, loads=(500.0,), overrides=COARSE)
     arr, path = load("read_run_folder").main(tmp_path / "load_500N", day=1)
     assert path.exists() and arr.ndim == 2 and np.nanmax(arr) > 0
+
+
+def test_reproduce_skips_finished_scenario_folders_on_a_rerun(tmp_path):
+    """reproduce runs each scenario as a study case: a rerun skips the finished folders
+    (nothing rewritten) and gives the same table."""
+    import json
+
+    from tcallus.config import Config
+    from tcallus.studies.reproduce import reproduce
+
+    cfg = Config.default().replace(**COARSE)
+    first = reproduce(cfg, tmp_path, quiet=True, scenarios=("soft_tissue", "instant"), jobs=1)
+    hist = {n: (tmp_path / n / "history.csv").stat().st_mtime_ns for n in ("soft_tissue", "instant")}
+    again = reproduce(cfg, tmp_path, quiet=True, scenarios=("soft_tissue", "instant"), jobs=1)
+    strip = lambda res: [{k: v for k, v in r.items() if k != "wall_seconds"}  # noqa: E731
+                         for r in res["scenarios"]]
+    assert strip(again) == strip(first)
+    for n, mtime in hist.items():
+        assert (tmp_path / n / "history.csv").stat().st_mtime_ns == mtime  # not run again
+        attempts = json.loads((tmp_path / n / "sweep_case.json").read_text())["attempts"]
+        assert [a["status"] for a in attempts] == ["finished"]
+    assert (tmp_path / "reproduce.json").exists() and (tmp_path / "fig6_tissue_maps.png").exists()

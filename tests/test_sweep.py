@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tcallus.sweep import SweepError, load_sweep, parse_sweep
-from tcallus.sweep.task import folder_state, read_record, run_case
+from tcallus.studies.case import folder_state, read_record, run_case
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 COARSE = {"model.origin": "soft_tissue", "model.element_size": 1.0, "output.vtk": False,
@@ -331,3 +331,75 @@ def test_sweep_study_example(client, tmp_path):
     # load doubles -> initial IFS doubles (linear poroelastic model, same materials on day 0)
     ifs = {(r["geometry.gap"], r["loading.peak_force"]): r["ifs_initial"] for r in res.rows}
     assert ifs[(6.0, 500.0)] == pytest.approx(2 * ifs[(6.0, 250.0)], rel=1e-8)
+
+
+# ---------------------------------------------------------------------------
+# the local process pool (no Dask) and Dask give the same results
+# ---------------------------------------------------------------------------
+LOCAL_DOC = {"sweep": {"mode": "grid", "name": "pool"},
+             "base": dict(COARSE, **{"model.max_days": 3, "equilibrium.enabled": False}),
+             "vary": {"loading.peak_force": [300.0, 600.0]}, "results": {"days": [1, 3]}}
+
+
+def _results_without_timing(path):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(open(path))]
+
+
+def test_local_pool_without_dask_gives_the_dask_results(client, tmp_path):
+    """A 2-case sweep with ``distributed`` unimportable runs on the local spawn pool
+    (``sweep.json`` says so) with the results.csv values of the Dask backend."""
+    from tcallus.sweep import run_sweep
+
+    code = ("import json, sys; sys.modules['distributed'] = None\n"
+            "from tcallus.sweep import parse_sweep, run_sweep\n"
+            f"res = run_sweep(parse_sweep(json.loads({json.dumps(json.dumps(LOCAL_DOC))})), "
+            f"{str(tmp_path / 'local')!r}, workers=2, quiet=True, figures=False)\n"
+            "sys.exit(0 if res.ok else 1)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    session = json.loads((tmp_path / "local" / "sweep.json").read_text())["sessions"][-1]
+    assert session["engine"] == "local process pool" and session["workers"] == 2
+    assert session["dask_version"] is None
+    res = run_sweep(parse_sweep(LOCAL_DOC), tmp_path / "dask", client=client, quiet=True,
+                    figures=False)
+    assert res.ok
+    local = _results_without_timing(tmp_path / "local" / "results.csv")
+    dask = _results_without_timing(tmp_path / "dask" / "results.csv")
+    assert [r["status"] for r in local] == ["finished", "finished"]
+    assert local == dask
+    for c in parse_sweep(LOCAL_DOC).cases:  # attempts recorded by a pool worker, not this process
+        att = read_record(tmp_path / "local" / c.name)["attempts"]
+        assert len(att) == 1 and att[0]["status"] == "finished" and att[0]["pid"] != os.getpid()
+        assert history(tmp_path / "local" / c.name / "history.csv") == \
+            history(tmp_path / "dask" / c.name / "history.csv")
+
+
+def test_local_pool_runs_a_case_again_after_its_worker_died(tmp_path):
+    """SIGKILL of a pool worker mid-case: the pool is started again and the case
+    resumes from its checkpoint, with the history of an uninterrupted run."""
+    from tcallus.studies.runner import StudyCase, run_cases
+
+    doc = dict(LOCAL_DOC, base=dict(LOCAL_DOC["base"], **{"model.max_days": 25}))
+    spec = parse_sweep(doc)
+    c = spec.cases[0]
+    folder = tmp_path / c.name
+    got = {}
+    th = threading.Thread(target=lambda: run_cases([StudyCase(c.name, c.config, folder)],
+                                                   got.__setitem__, backend="local", workers=1))
+    th.start()
+    killed, t0 = False, time.time()
+    while not killed and th.is_alive() and time.time() - t0 < 180:
+        pid = _running_attempt(folder, min_days=3)
+        if pid is not None:
+            assert pid != os.getpid()
+            os.kill(pid, signal.SIGKILL)
+            killed = True
+        time.sleep(0.05)
+    th.join(timeout=240)
+    assert killed and not th.is_alive()
+    assert got[c.name]["status"] == "finished" and got[c.name]["action"] == "resumed"
+    att = read_record(folder)["attempts"]
+    assert [a["status"] for a in att] == ["interrupted", "finished"]
+    ref = run_case(payload(c, tmp_path / "ref"))
+    assert ref["status"] == "finished"
+    assert history(folder / "history.csv") == history(tmp_path / "ref" / "history.csv")

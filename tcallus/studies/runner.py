@@ -1,7 +1,7 @@
 """The study runner: cases (name, config, folder) into their run folders, on a process pool or Dask.
 
 ``tcallus reproduce`` and ``tcallus sweep`` both hand their cases to
-:func:`run_cases`. Every case runs as :func:`tcallus.sweep.task.run_case`
+:func:`run_cases`. Every case runs as :func:`tcallus.studies.case.run_case`
 (the folder lock, skip when finished, resume from a checkpoint, the attempt
 record ``sweep_case.json``, errors returned as ``status = "failed"``), on one
 of two backends with the same events and results:
@@ -35,7 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from ..sweep.task import TOPIC, read_record, run_case, write_record
+from .case import TOPIC, read_record, run_case, write_record
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ class StudyCase:
     key: str = ""  # a unique task key (Dask); default the name
 
     def payload(self, **kw) -> dict:
-        """The :func:`~tcallus.sweep.task.run_case` payload of this case."""
+        """The :func:`~tcallus.studies.case.run_case` payload of this case."""
         return {"case": self.name, "folder": str(self.folder), "config": self.config.to_dict(), **kw}
 
 
@@ -216,7 +216,7 @@ def run_cases(cases, on_result, *, backend: str = "auto", client=None, scheduler
               own=None) -> RunInfo:
     """Run ``cases`` (:class:`StudyCase`) and call ``on_result(name, result)`` as each ends.
 
-    ``result`` is :func:`~tcallus.sweep.task.run_case`'s dict (``status``,
+    ``result`` is :func:`~tcallus.studies.case.run_case`'s dict (``status``,
     ``action``, ``error``, ``seconds``, ``summary``, ...), or a ``lost`` one
     when the case's worker died more than ``retries`` times. ``threads``:
     Taichi CPU threads per worker; ``arch``: Taichi backend (default each
@@ -259,7 +259,7 @@ def run_cases(cases, on_result, *, backend: str = "auto", client=None, scheduler
 # -- local process pool -----------------------------------------------------------------------
 def _init_local_worker(stop, events) -> None:
     """Entry of a pool worker: the sweep's stop event and event queue; SIGINT is the parent's."""
-    from ..sweep.task import set_local_channel
+    from .case import set_local_channel
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the cases (stop event)
     set_local_channel(stop, events)

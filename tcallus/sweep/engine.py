@@ -16,7 +16,7 @@ default a ``LocalCluster`` of worker processes, one thread each; Taichi runs
 ``scheduler="tcp://host:8786"`` sends the same cases to an existing cluster,
 whose workers see the folder and have tcallus installed), else on a local
 pool of spawned worker processes. Each case is one task
-(:func:`tcallus.sweep.task.run_case`); a task catches the run's errors and
+(:func:`tcallus.studies.case.run_case`); a task catches the run's errors and
 returns them, a task whose worker died is run again (up to ``retries``
 times), and the task resumes the case's folder from its checkpoint. Finished
 cases of an earlier session are skipped before anything is submitted.
@@ -35,7 +35,7 @@ from ..studies.runner import (RunnerError, StudyCase, StudyProgress, choose_back
                               default_workers, run_cases)
 from .results import case_row, cell_text, write_figures, write_results
 from .spec import SweepError, SweepSpec
-from .task import folder_state
+from ..studies.case import folder_state
 
 log = logging.getLogger(__name__)
 

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from .spec import Case, format_value
-from .task import folder_state, read_record, read_summary
+from ..studies.case import folder_state, read_record, read_summary
 
 __all__ = ["SUMMARY_COLUMNS", "TISSUES", "columns", "case_row", "cell_text", "write_results",
            "read_results", "plot_healing_time", "plot_ifs_curves", "write_figures"]

@@ -1,4 +1,4 @@
-"""Worker side of a study: one case into its own run folder, in a worker process.
+"""One case of a study: one case into its own run folder, in a worker process.
 
 :func:`run_case` is the task the study runner (:mod:`tcallus.studies.runner`)
 submits, for ``tcallus sweep`` and ``tcallus reproduce``. It runs in a worker
