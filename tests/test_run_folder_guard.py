@@ -236,8 +236,14 @@ def test_input_error_is_exit_2(capsys):
 
 
 # -- a sweep passes the signal to its cases --------------------------------------------------
-def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path):
-    pytest.importorskip("distributed")
+@pytest.mark.parametrize("backend", ["dask", "local pool"])
+def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path, backend):
+    if backend == "dask":
+        pytest.importorskip("distributed")
+        cmd = [sys.executable, "-m", "tcallus.cli"]
+    else:  # Dask unimportable: the local process pool
+        cmd = [sys.executable, "-c", "import sys; sys.modules['distributed'] = None; "
+               "from tcallus.cli import main; sys.exit(main(sys.argv[1:]))"]
     spec = tmp_path / "s.toml"
     spec.write_text('[sweep]\nmode = "grid"\nname = "sig"\n'
                     '[base]\n"model.origin" = "soft_tissue"\n"model.element_size" = 1.0\n'
@@ -245,7 +251,7 @@ def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path):
                     '"equilibrium.enabled" = false\n'
                     '[vary]\n"loading.peak_force" = [400.0, 500.0]\n')
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-m", "tcallus.cli", "sweep", str(spec), "--out", str(out),
+    p = subprocess.Popen([*cmd, "sweep", str(spec), "--out", str(out),
                           "--workers", "2", "--quiet"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()

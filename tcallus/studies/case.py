@@ -202,6 +202,8 @@ def _case_log(folder: Path):
 
 
 def _worker():
+    if _LOCAL["stop"] is not None:  # a worker of the local pool, not of Dask
+        return None
     try:
         from distributed import get_worker
 
