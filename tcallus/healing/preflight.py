@@ -12,8 +12,9 @@ dies hours later:
   :data:`MAX_DIFFUSION_UPDATES_PER_DAY` cell updates a day;
 * ``model.level`` / ``model.element_size``: unknowns of the poroelastic
   system and the solver's predicted peak memory against this machine's
-  available memory (the direct solver's nested-dissection fill, 11 n log2 n
-  values, or ~2 kB per unknown for the iterative solvers);
+  available memory (the direct solver's: :meth:`AutoSolver.direct_mb
+  <tcallus.linsolve.auto.AutoSolver.direct_mb>`, the nested-dissection fill;
+  ~2 kB per unknown for the iterative solvers);
 * ``model.max_days`` with the output settings: the run folder's predicted
   size against the free disk space;
 * ``loading.ramp_steps`` x ``model.max_days`` with ``solver.name``: the
@@ -50,10 +51,6 @@ MAX_DIFFUSION_UPDATES_PER_DAY = 1e11
 SECONDS_PER_ELEMENT_UPDATE = 5e-9
 #: peak memory per unknown of the iterative solvers (bytes; conservative)
 ITERATIVE_BYTES_PER_UNKNOWN = 2048
-#: direct solver: factor values per unknown and log2(unknowns) (fitted at L2-L3),
-#: times the peak over the factor (step matrix, fronts)
-DIRECT_VALUES_PER_UNKNOWN_LOG = 11.0
-DIRECT_PEAK_OVER_FACTOR = 1.6
 #: run-folder bytes per element per saved day at full precision (npz + vtu; a
 #: 120-day level-0 run wrote 89 MB for 2,880 elements)
 OUTPUT_BYTES_PER_ELEMENT_DAY = 300
@@ -119,14 +116,14 @@ def free_disk_mb(folder: Path) -> float:
 
 
 def _solver_memory_mb(name: str, n: int) -> tuple[str, float]:
-    direct = (DIRECT_PEAK_OVER_FACTOR * DIRECT_VALUES_PER_UNKNOWN_LOG * n
-              * math.log2(max(n, 2)) * 8 / 2**20)
-    iterative = ITERATIVE_BYTES_PER_UNKNOWN * n / 2**20
+    """(solver that will run, its predicted peak MB); ``auto`` decides as AutoSolver does."""
+    from ..linsolve.auto import AutoSolver
+
+    if name == "auto":
+        name = AutoSolver().choose(n)
     if name in ("direct", "taichi-ldlt"):
-        return name, direct
-    if name == "auto":  # the direct solver while it fits, as AutoSolver decides
-        return ("direct", direct) if direct <= 0.4 * available_memory_mb() else ("mg-gmres", iterative)
-    return name, iterative
+        return name, AutoSolver.direct_mb(n)
+    return name, ITERATIVE_BYTES_PER_UNKNOWN * n / 2**20
 
 
 def predict(config) -> Prediction:
