@@ -914,6 +914,12 @@ class MechanicsConfig(_Section):
                                "tangent in large strain (relative, block-scaled residual; "
                                "round-off floor ~1e-14).", "dimensionless", min=1e-14,
                                max=1e-2)
+    preconditioner_precision: str = param(
+        "single", "Precision of the factorisation's solves that precondition GMRES in large "
+        "strain (the factor is computed in double either way): single (the default: the "
+        "factor rounded to float32, half the memory traffic of a solve, which is bound by "
+        "it; relative error ~1e-7, so GMRES converges as with double; a GMRES solve that "
+        "fails is repeated in double) or double.", choices=("single", "double"))
     max_step_cuts: int = param(4, "In large strain, a ramp step whose Newton iterations "
                                "diverge or invert an element (J <= 0) is halved up to this "
                                "many times, then the day fails naming the element.",

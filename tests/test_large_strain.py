@@ -398,3 +398,41 @@ def test_small_strain_state_has_no_mechanics_memory():
 
     sim = HealingSimulation(load_config(None, ["model.element_size=2.0"]))
     assert not any(k.startswith(MEMORY_PREFIX) for k in sim.initial_state().arrays)
+
+
+def test_single_precision_preconditioner_gives_the_double_answer(caplog):
+    """preconditioner_precision = single (default): GMRES on the exact tangent with the
+    factor rounded to float32 converges to the same Newton answer as with the double
+    factor, in the same Newton iterations; a GMRES failure with it is repeated in
+    double (logged), with the same answer."""
+    times, forces = ramp_history(500.0, 0.5, 4)
+    runs = {}
+    for prec in ("single", "double"):
+        model, _ = vl.callus_model("large")
+        model.formulation.preconditioner_precision = prec
+        runs[prec] = (model.run(times, forces), model)
+    (rs, ms), (rd, md) = runs["single"], runs["double"]
+    assert ms.formulation.preconditioner_precision == "single"
+    assert rs.newton_iterations == rd.newton_iterations
+    assert np.linalg.norm(rs.x - rd.x) <= 1e-6 * np.linalg.norm(rd.x)
+    assert ms.formulation.stats["single_fallbacks"] == 0
+    # a broken single-precision preconditioner: every GMRES solve falls back to double
+    model, _ = vl.callus_model("large")
+    solver = model.solver
+    orig = solver.precondition
+
+    def broken(v, single=False):
+        return np.zeros_like(v) if single else orig(v, single=False)
+
+    solver.precondition = broken
+    with caplog.at_level(logging.WARNING, logger="tcallus.poro.large_strain"):
+        rb = model.run(times, forces)
+    assert model.formulation.stats["single_fallbacks"] == sum(rb.newton_iterations)
+    assert "single-precision factor failed" in caplog.text
+    assert np.linalg.norm(rb.x - rd.x) <= 1e-6 * np.linalg.norm(rd.x)
+
+
+def test_bad_preconditioner_precision_names_the_key():
+    model, _ = vl.callus_model("small")
+    with pytest.raises(ValueError, match="mechanics.preconditioner_precision='half'.*single"):
+        LargeStrain(model.system, model._unit_load, preconditioner_precision="half")

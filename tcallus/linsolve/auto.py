@@ -81,6 +81,9 @@ class AutoSolver(LinearSolver):
             log.info("solver auto: %s for %d unknowns", name, system.n)
         self.inner.prepare(system)
 
+    def _precondition(self, rhs, single):
+        return self.inner._precondition(rhs, single)
+
     def _solve(self, rhs, x0):
         x, its = self.inner._solve(rhs, x0)
         self.last_initial_residual = getattr(self.inner, "last_initial_residual", float("nan"))

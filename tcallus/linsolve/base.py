@@ -177,6 +177,27 @@ class LinearSolver(ABC):
             raise SolverError(f"{self.name}: non-finite solution")
         return x
 
+    def precondition(self, rhs: np.ndarray, single: bool = False) -> np.ndarray:
+        """An approximation of A^-1 rhs for the prepared system, as the
+        preconditioner of a Krylov method that checks its own residual (a
+        non-linear formulation's Newton solve): by default :meth:`solve`.
+        ``single``: allow a single-precision solve where the solver has one
+        (:class:`~tcallus.linsolve.direct.solver.DirectSolver`: a relative error
+        ~1e-7 at about half the cost). Counted in ``stats`` as a solve."""
+        t0 = time.perf_counter()
+        x = self._precondition(rhs, single)
+        self.stats["solve_s"] += time.perf_counter() - t0
+        self.stats["solves"] += 1
+        if not np.all(np.isfinite(x)):
+            raise SolverError(f"{self.name}: non-finite solution")
+        return x
+
+    def _precondition(self, rhs: np.ndarray, single: bool) -> np.ndarray:
+        x, its = self._solve(rhs, None)
+        self.stats["iterations"] += its
+        self.last_iterations = its
+        return x
+
     def close(self) -> None:
         """Release worker processes or devices (nothing by default)."""
 

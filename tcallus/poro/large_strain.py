@@ -65,6 +65,8 @@ log = logging.getLogger(__name__)
 
 NEWTON_METHODS = ("full", "modified")
 STIMULUS_STRAINS = ("green-lagrange", "logarithmic")
+#: precisions of the factor's solves inside GMRES (the factor is computed in double)
+PRECISIONS = ("single", "double")
 _LAWS = {"svk": lsk.LAW_SVK, "neo-hookean": lsk.LAW_NEO_HOOKEAN}
 _VERSIONS = itertools.count(1)
 #: GMRES iterations per Newton iteration with the current tangent's own factorisation
@@ -138,7 +140,11 @@ def preconditioned_gmres(apply_A, apply_M, b: np.ndarray, weights: np.ndarray,
             if abs(g[k + 1]) <= rtol * bn or hn == 0.0:
                 break
             V.append(wv / hn)
-        y = np.linalg.solve(np.triu(Hh[:k_done, :k_done]), g[:k_done])
+        R = np.triu(Hh[:k_done, :k_done])
+        if not np.all(np.isfinite(R)) or np.any(np.diag(R) == 0.0):
+            raise SolverError("GMRES on the exact Newton tangent broke down (the "
+                              "preconditioned operator is singular or not finite)")
+        y = np.linalg.solve(R, g[:k_done])
         for zi, yi in zip(Z, y):
             x += yi * zi
         r = weights * (b - apply_A(x))
@@ -187,7 +193,8 @@ class LargeStrain(Formulation):
                  krylov_rtol: float = 1e-10, krylov_max_iterations: int = 200,
                  refactor_iterations: int | None = DAY_REFACTOR_ITERATIONS,
                  per_step: bool = False,
-                 predict_from_memory: bool = True, newton_rtol: float | None = None):
+                 predict_from_memory: bool = True, newton_rtol: float | None = None,
+                 preconditioner_precision: str = "single"):
         if solid not in SOLIDS:
             raise ValueError(f"mechanics.solid={solid!r}; allowed: {', '.join(SOLIDS)}")
         if newton not in NEWTON_METHODS:
@@ -195,6 +202,10 @@ class LargeStrain(Formulation):
         if stimulus_strain not in STIMULUS_STRAINS:
             raise ValueError(f"mechanics.stimulus_strain={stimulus_strain!r}; allowed: "
                              f"{', '.join(STIMULUS_STRAINS)}")
+        if preconditioner_precision not in PRECISIONS:
+            raise ValueError(f"mechanics.preconditioner_precision={preconditioner_precision!r}; "
+                             f"allowed: {', '.join(PRECISIONS)}")
+        self.preconditioner_precision = preconditioner_precision
         self.system = system
         self.unit_load = unit_load
         self.solid = solid
@@ -238,7 +249,7 @@ class LargeStrain(Formulation):
         #: seconds in the element kernel + scatter (residual, tangent), measured
         self.stats = {"residual_s": 0.0, "tangent_s": 0.0, "residuals": 0, "tangents": 0,
                       "krylov_iterations": 0, "krylov_s": 0.0,
-                      "predictor_choice": [0, 0]}
+                      "predictor_choice": [0, 0], "single_fallbacks": 0}
 
     # sizes ---------------------------------------------------------------
     @property
@@ -496,9 +507,22 @@ class LargeStrain(Formulation):
             # meets it converges in this iteration instead of the next
             eta = min(eta, FINISH * self.newton_rtol / rel)
         eta = max(self.krylov_rtol, eta)
-        dx, its = preconditioned_gmres(self.exact_operator(), solver.solve, res.r, w,
-                                       rtol=eta,
-                                       max_iterations=self.krylov_max_iterations)
+        single = self.preconditioner_precision == "single"
+        try:
+            dx, its = preconditioned_gmres(
+                self.exact_operator(), lambda v: solver.precondition(v, single=single), res.r, w,
+                rtol=eta, max_iterations=self.krylov_max_iterations)
+        except SolverError as exc:
+            if not single:
+                raise
+            # the factor rounded to single precision was not good enough (not seen on
+            # the callus, whose preconditioned error is ~1e-7): the same solve in double
+            log.warning("large strain: GMRES with the single-precision factor failed (%s); "
+                        "solving again with the double-precision factor", exc)
+            self.stats["single_fallbacks"] += 1
+            dx, its = preconditioned_gmres(
+                self.exact_operator(), lambda v: solver.precondition(v, single=False), res.r, w,
+                rtol=eta, max_iterations=self.krylov_max_iterations)
         self.stats["krylov_iterations"] += its
         self._last_krylov = its
         if self.refactor_iterations is not None:
@@ -613,7 +637,9 @@ def model_options(mechanics) -> dict:
         "formulation": large_strain_factory(solid=mechanics.solid, newton=mechanics.newton,
                                             stimulus_strain=mechanics.stimulus_strain,
                                             krylov_rtol=mechanics.krylov_rtol,
-                                            newton_rtol=mechanics.newton_rtol),
+                                            newton_rtol=mechanics.newton_rtol,
+                                            preconditioner_precision=(
+                                                mechanics.preconditioner_precision)),
         "newton": NewtonOptions(rtol=mechanics.newton_rtol,
                                 max_iterations=mechanics.newton_max_iterations),
         "max_step_cuts": mechanics.max_step_cuts,

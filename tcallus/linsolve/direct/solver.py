@@ -71,6 +71,9 @@ class DirectSolver(LinearSolver):
         self._team = None
         self._team_failed = False
         self._team_closer = None
+        #: the compiled substitution with the single-precision factor, and whose it is
+        self._subst = None
+        self._single_of = None
 
     #: below this many unknowns the tree is factorised in one process by default
     #: (L0, 7k unknowns: the processes' start ~0.7 s and per-solve hand-offs ~1 ms
@@ -229,6 +232,31 @@ class DirectSolver(LinearSolver):
         x = np.empty_like(rhs)
         x[self._perm] = self._lu.solve(rhs[self._perm])
         return x
+
+    def _precondition(self, rhs, single):
+        """The factor's solve without the residual check and refinement (the Krylov
+        method checks its own residual). ``single`` with the multifrontal factor on
+        the CPU: the factor rounded to float32 (copied once per factorisation) and
+        the compiled substitution (:mod:`.substitution`): measured at L2 about half
+        the time of the Python solve in double, relative error ~1e-7."""
+        if self._mf is not None and single:
+            from ...runtime import current_arch
+
+            if current_arch() in (None, "cpu", "x64", "arm64"):
+                return self._single_solve(rhs)
+        return self._apply(rhs)
+
+    def _single_solve(self, rhs):
+        from .substitution import Substitution
+
+        sym = self._symbolic
+        if self._subst is None or self._subst.symbolic is not sym:
+            self._subst = Substitution(sym, n_tasks=1)
+            self._single_of = None
+        if self._single_of is not self._mf:  # a new factorisation: round it once
+            self._subst.load(self._mf.buf)
+            self._single_of = self._mf
+        return self._subst.solve(rhs)
 
     def _solve(self, rhs, x0):
         bn = np.linalg.norm(rhs)

@@ -1,0 +1,105 @@
+"""The compiled single-precision substitution (tcallus.linsolve.direct.substitution)
+against the double-precision multifrontal solve on the same factor, and the direct
+solver's ``precondition`` that uses it."""
+import numpy as np
+import pytest
+
+from tcallus.linsolve.base import StepSystem
+from tcallus.linsolve.direct.multifrontal import MultifrontalFactor, Symbolic
+from tcallus.linsolve.direct.solver import DirectSolver
+from tcallus.linsolve.direct.substitution import Substitution
+
+from test_poro_multifrontal import DT, callus_system
+
+#: float32 has a unit round-off of 6e-8; measured error of the solve 8e-8 at L2
+SINGLE_RTOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def factor():
+    system = callus_system(h=1.0, seed=3)  # random E, k over three decades
+    A = system.matrix(DT)
+    sym = Symbolic(system.hints, system.dofs.n_u, A)
+    return system, A, sym, MultifrontalFactor(sym, A)
+
+
+def _rhs(n, seed=0):
+    return np.random.default_rng(seed).standard_normal(n)
+
+
+@pytest.mark.parametrize("n_tasks", [1, 4])
+def test_single_solve_is_the_double_solve_to_float32_rounding(factor, n_tasks):
+    _, A, sym, mf = factor
+    sub = Substitution(sym, n_tasks=n_tasks)
+    if n_tasks > 1:
+        assert sub.task_first.size > 1 and sub.tops.size > 0  # the parallel form is tested
+    sub.load(mf.buf)
+    for seed in range(3):
+        b = _rhs(sym.n, seed)
+        x64 = mf._solve(b)
+        x32 = sub.solve(b)
+        err = np.linalg.norm(x32 - x64) / np.linalg.norm(x64)
+        assert err < SINGLE_RTOL
+        assert err > 1e-12  # it really is single precision (not the double solve)
+        # as a preconditioner: one refinement step brings it to double precision
+        x = x32 + sub.solve(b - A @ x32)
+        assert np.linalg.norm(x - x64) / np.linalg.norm(x64) < 1e-11
+
+
+def test_task_splits_agree_and_each_is_reproducible(factor):
+    _, _, sym, mf = factor
+    b = _rhs(sym.n)
+    out = []
+    for n_tasks in (1, 2, 8):
+        sub = Substitution(sym, n_tasks=n_tasks)
+        sub.load(mf.buf)
+        x = sub.solve(b)
+        assert np.array_equal(x, sub.solve(b))  # bitwise the same on a second call
+        out.append(x)
+    for x in out[1:]:  # only the order of the float64 sums differs
+        assert np.linalg.norm(x - out[0]) / np.linalg.norm(out[0]) < 1e-13
+
+
+def test_row_layout_holds_the_factor_transposed(factor):
+    _, _, sym, mf = factor
+    sub = Substitution(sym, n_tasks=1)
+    sub.load(mf.buf)
+    assert np.array_equal(sub.bwd, mf.buf.astype(np.float32))
+    fronts = sorted(range(len(sym.fronts)), key=lambda f: -sym.own_size[f])[:3]
+    for f in fronts:
+        s, b = sym.own_size[f], sym.bnd_pos[f].size
+        o = int(sym.factor_offset[f])
+        L11 = mf.lower(f)
+        rows = np.concatenate([L11[i, :i + 1] for i in range(s)])
+        assert np.array_equal(sub.fwd[o:o + s * (s + 1) // 2], rows.astype(np.float32))
+        if b:
+            o2 = o + s * (s + 1) // 2
+            assert np.array_equal(sub.fwd[o2:o2 + b * s].reshape(b, s),
+                                  mf.L21[f].astype(np.float32))
+
+
+def test_solve_before_load_is_refused(factor):
+    _, _, sym, _ = factor
+    with pytest.raises(RuntimeError, match="load"):
+        Substitution(sym).solve(np.zeros(sym.n))
+
+
+def test_direct_solver_precondition(factor):
+    system, A, sym, mf = factor
+    solver = DirectSolver(threads=1)
+    solver.prepare(system.step_system(DT))
+    b = _rhs(A.shape[0], 5)
+    x = solver.solve(b)
+    xd = solver.precondition(b, single=False)
+    np.testing.assert_allclose(xd, x, rtol=0, atol=1e-12 * np.abs(x).max())
+    xs = solver.precondition(b, single=True)
+    assert 1e-12 < np.linalg.norm(xs - x) / np.linalg.norm(x) < SINGLE_RTOL
+    assert solver.stats["solves"] == 3
+    # a new factorisation is rounded again, not the old one reused
+    system.set_materials(system.materials.__class__(
+        system.materials.E * 2.0, system.materials.nu, system.materials.perm,
+        system.materials.porosity))
+    solver.prepare(system.step_system(DT))
+    x2 = solver.solve(b)
+    xs2 = solver.precondition(b, single=True)
+    assert np.linalg.norm(xs2 - x2) / np.linalg.norm(x2) < SINGLE_RTOL
