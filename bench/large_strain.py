@@ -14,7 +14,9 @@ solve needs more than 5 iterations; each step started from the extrapolation plu
 day before's extrapolation error), ``large-modified-step`` (the same with a fresh
 factorisation at each ramp step, refactorised earlier by cost), ``large-modified-day``
 (one factorisation a day, replaced once a single solve's extra GMRES iterations cost
-more than a new one), ``large-nh`` (neo-Hookean, the default), ``large-modified-v0``
+more than a new one), ``large-nh`` (neo-Hookean, the default), ``large-double`` (the
+default with the preconditioner's solves in double precision instead of single:
+``mechanics.preconditioner_precision = "double"``), ``large-modified-v0``
 (the default before the day-to-day predictor, the finishing Krylov tolerance and the
 day-long factor: a factorisation per ramp step).
 
@@ -58,6 +60,9 @@ VARIANTS = {
     "large-modified-day": {"mechanics.kinematics": "large", "mechanics.newton": "modified",
                            "form": {"refactor_iterations": None}},
     "large-nh": {"mechanics.kinematics": "large", "mechanics.solid": "neo-hookean"},
+    # the default with the factor's solves in double (the Python multifrontal solve)
+    "large-double": {"mechanics.kinematics": "large",
+                     "mechanics.preconditioner_precision": "double"},
     # the default before the day-to-day predictor and the finishing Krylov tolerance
     "large-modified-v0": {"mechanics.kinematics": "large", "mechanics.newton": "modified",
                           "form": {"predict_from_memory": False, "newton_rtol": None,
