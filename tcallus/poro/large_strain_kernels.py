@@ -109,23 +109,7 @@ def element_residual_tangent(
     m = nz + 1
     gq = 1.0 / ti.sqrt(3.0)
     for e in range(ne):
-        for a in range(8):
-            fs[e, a] = 0.0
-            fp[e, a] = 0.0
-        for a in range(4):
-            mj[e, a] = 0.0
-            md[e, a] = 0.0
-        jmin[e] = 1.0
-        if want_tangent != 0:
-            for a in range(8):
-                for b in range(8):
-                    Ke[e, a, b] = 0.0
-                for b in range(4):
-                    Qe[e, a, b] = 0.0
-                    Ge[e, a, b] = 0.0
-            for a in range(4):
-                for b in range(4):
-                    He[e, a, b] = 0.0
+        jlow = 1.0
         if active[e] != 0:
             i = e // nz
             j = e % nz
@@ -151,6 +135,16 @@ def element_residual_tangent(
                 vp[a] = p[n]
                 vrn[a] = ur_n[n]
                 vzn[a] = uz_n[n]
+            # the element's blocks, summed over the Gauss points in registers (0 + q0 +
+            # q1 + q2 + q3, the order of the reference kernel) and written once
+            fsl = ti.Vector.zero(ti.f64, 8)
+            fpl = ti.Vector.zero(ti.f64, 8)
+            mjl = ti.Vector.zero(ti.f64, 4)
+            mdl = ti.Vector.zero(ti.f64, 4)
+            Kl = ti.Matrix.zero(ti.f64, 8, 8)
+            Ql = ti.Matrix.zero(ti.f64, 8, 4)
+            Gl = ti.Matrix.zero(ti.f64, 8, 4)
+            Hl = ti.Matrix.zero(ti.f64, 4, 4)
             jlow = 1e300
             for q in range(4):
                 xi = _sx(q) * gq
@@ -232,12 +226,12 @@ def element_residual_tangent(
                 for a in range(4):
                     Br = ti.Vector([dR[a], dZ[a], 0.0, 0.0, Nv[a] / R])
                     Bz = ti.Vector([0.0, 0.0, dR[a], dZ[a], 0.0])
-                    fs[e, 2 * a] += w * Br.dot(ps)
-                    fs[e, 2 * a + 1] += w * Bz.dot(ps)
-                    fp[e, 2 * a] -= w * pg * Br.dot(jv)
-                    fp[e, 2 * a + 1] -= w * pg * Bz.dot(jv)
-                    mj[e, a] += w * Nv[a] * djn
-                    md[e, a] += dt * w * (dR[a] * qR + dZ[a] * qZ)
+                    fsl[2 * a] += w * Br.dot(ps)
+                    fsl[2 * a + 1] += w * Bz.dot(ps)
+                    fpl[2 * a] -= w * pg * Br.dot(jv)
+                    fpl[2 * a + 1] -= w * pg * Bz.dot(jv)
+                    mjl[a] += w * Nv[a] * djn
+                    mdl[a] += dt * w * (dR[a] * qR + dZ[a] * qZ)
                 if want_tangent != 0:
                     # A[g, h] = dP_g / dF_h
                     A = ti.Matrix.zero(ti.f64, 5, 5)
@@ -296,17 +290,33 @@ def element_residual_tangent(
                                         Bb = ti.Vector([dR[b], dZ[b], 0.0, 0.0, Nv[b] / R])
                                     else:
                                         Bb = ti.Vector([0.0, 0.0, dR[b], dZ[b], 0.0])
-                                    Ke[e, 2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
+                                    Kl[2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
                             bj = Ba.dot(jv)
                             for b in range(4):
-                                Qe[e, 2 * a + c, b] += w * bj * Nv[b]
+                                Ql[2 * a + c, b] += w * bj * Nv[b]
                                 s = 0.0
                                 for h in range(5):
                                     s += dKg[b, h] * Ba[h]
-                                Ge[e, 2 * a + c, b] += dt * w * s
+                                Gl[2 * a + c, b] += dt * w * s
                     for a in range(4):
                         for b in range(4):
-                            He[e, a, b] += dt * w * (
+                            Hl[a, b] += dt * w * (
                                 dR[a] * (K0[0, 0] * dR[b] + K0[0, 1] * dZ[b])
                                 + dZ[a] * (K0[1, 0] * dR[b] + K0[1, 1] * dZ[b]))
-            jmin[e] = jlow
+            for a in range(8):
+                fs[e, a] = fsl[a]
+                fp[e, a] = fpl[a]
+            for a in range(4):
+                mj[e, a] = mjl[a]
+                md[e, a] = mdl[a]
+            if want_tangent != 0:
+                for a in range(8):
+                    for b in range(8):
+                        Ke[e, a, b] = Kl[a, b]
+                    for b in range(4):
+                        Qe[e, a, b] = Ql[a, b]
+                        Ge[e, a, b] = Gl[a, b]
+                for a in range(4):
+                    for b in range(4):
+                        He[e, a, b] = Hl[a, b]
+        jmin[e] = jlow
