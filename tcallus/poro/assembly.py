@@ -114,10 +114,64 @@ class _Scatter:
         self.indptr = np.cumsum(self.indptr).astype(np.int64)
         self.nnz = uniq.size
         self.shape = shape
+        self._plan = None
 
     def build(self, values: np.ndarray) -> sp.csr_matrix:
         data = np.bincount(self.slot, weights=values.ravel()[self.keep], minlength=self.nnz)
         return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+
+    def gather_plan(self) -> "GatherPlan":
+        """The :class:`GatherPlan` of :meth:`build` (made once)."""
+        if self._plan is None:
+            self._plan = GatherPlan.build(self.slot, self.keep, self.nnz)
+        return self._plan
+
+
+#: slots with at most this many contributions are summed by the gather kernels; the
+#: few longer ones (a rigid platen's tied dof) by np.bincount: under Taichi's fast math
+#: LLVM vectorises long summation loops, which reorders their additions
+GATHER_MAX_SHORT = 4
+
+
+@dataclass(frozen=True)
+class GatherPlan:
+    """``np.bincount(slot, weights=values.ravel()[keep], minlength=n)`` as a gather:
+    output s sums ``values.ravel()[src[ptr[s]:ptr[s + 1]]]`` in that order (ascending,
+    the order of bincount), for the kernels of :mod:`tcallus.poro.gather_kernels`
+    (``src``, ``ptr``: int32). The slots with more than :data:`GATHER_MAX_SHORT`
+    contributions (``long_slots``) are redone by :meth:`fix_long` with bincount on
+    their contributions alone (``long_src``, ``long_ids``)."""
+
+    src: np.ndarray
+    ptr: np.ndarray
+    long_slots: np.ndarray
+    long_src: np.ndarray
+    long_ids: np.ndarray
+
+    @classmethod
+    def build(cls, slot: np.ndarray, keep: np.ndarray, n: int,
+              max_short: int = GATHER_MAX_SHORT) -> "GatherPlan":
+        flat = np.flatnonzero(keep)
+        if flat.size and flat[-1] >= 2 ** 31 - 1:  # pragma: no cover - > 2e9 entries
+            raise ValueError("element arrays too large for 32-bit gather indices")
+        src = flat[np.argsort(slot, kind="stable")]
+        count = np.bincount(slot, minlength=n)
+        ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(count, out=ptr[1:])
+        long_slots = np.flatnonzero(count > max_short)
+        ids = np.repeat(np.arange(long_slots.size), count[long_slots])
+        pos = np.concatenate([np.arange(ptr[s], ptr[s + 1]) for s in long_slots]) \
+            if long_slots.size else np.zeros(0, dtype=np.int64)
+        return cls(src.astype(np.int32), ptr.astype(np.int32), long_slots, src[pos], ids)
+
+    def fix_long(self, values: np.ndarray, out: np.ndarray,
+                 add: np.ndarray | None = None) -> None:
+        """Redo the long slots of ``out`` (+ ``add`` there) from the flattened
+        element array ``values``."""
+        if self.long_slots.size:
+            v = np.bincount(self.long_ids, weights=values[self.long_src],
+                            minlength=self.long_slots.size)
+            out[self.long_slots] = v if add is None else v + add[self.long_slots]
 
 
 #: the drained moduli that :meth:`PoroSystem.schur_mass` can divide by (MPa)

@@ -56,14 +56,23 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..linsolve.base import SolverError, StepSystem
+from . import gather_kernels as gk
 from . import large_strain_kernels as lsk
-from .assembly import PoroSystem
+from . import large_strain_reference as lsr
+from .assembly import GatherPlan, PoroSystem
 from .formulation import Formulation, Residual
 from .hyperelastic import SOLIDS, green_lagrange, cauchy
 
 log = logging.getLogger(__name__)
 
 NEWTON_METHODS = ("full", "modified")
+#: "gather": the element kernel with register accumulation, then the CSR data and the
+#: residual vectors summed by the deterministic gather kernels
+#: (:mod:`~tcallus.poro.gather_kernels`, bitwise the bincount of the same element
+#: arrays); "reference": the kernel before it (:mod:`~tcallus.poro.large_strain_reference`)
+#: with the bincount scatter (:class:`~tcallus.poro.assembly._Scatter`), for tests and
+#: ``bench/large_strain_assembly.py``
+ASSEMBLY_METHODS = ("gather", "reference")
 STIMULUS_STRAINS = ("green-lagrange", "logarithmic")
 _LAWS = {"svk": lsk.LAW_SVK, "neo-hookean": lsk.LAW_NEO_HOOKEAN}
 _VERSIONS = itertools.count(1)
@@ -177,7 +186,8 @@ class LargeStrain(Formulation):
     ``predict_from_memory``: each step starts from the better (by residual) of
     the ramp driver's extrapolation and that plus the extrapolation error of the
     same ramp step (same force and dt) the last time it was solved (the day
-    before).
+    before). ``assembly``: one of :data:`ASSEMBLY_METHODS` (the same matrices and
+    residuals; "reference" the slower path of before, kept as the oracle).
     """
 
     linear = False
@@ -187,7 +197,8 @@ class LargeStrain(Formulation):
                  krylov_rtol: float = 1e-10, krylov_max_iterations: int = 200,
                  refactor_iterations: int | None = DAY_REFACTOR_ITERATIONS,
                  per_step: bool = False,
-                 predict_from_memory: bool = True, newton_rtol: float | None = None):
+                 predict_from_memory: bool = True, newton_rtol: float | None = None,
+                 assembly: str = "gather"):
         if solid not in SOLIDS:
             raise ValueError(f"mechanics.solid={solid!r}; allowed: {', '.join(SOLIDS)}")
         if newton not in NEWTON_METHODS:
@@ -195,6 +206,9 @@ class LargeStrain(Formulation):
         if stimulus_strain not in STIMULUS_STRAINS:
             raise ValueError(f"mechanics.stimulus_strain={stimulus_strain!r}; allowed: "
                              f"{', '.join(STIMULUS_STRAINS)}")
+        if assembly not in ASSEMBLY_METHODS:
+            raise ValueError(f"assembly={assembly!r}; allowed: {', '.join(ASSEMBLY_METHODS)}")
+        self.assembly = assembly
         self.system = system
         self.unit_load = unit_load
         self.solid = solid
@@ -219,6 +233,10 @@ class LargeStrain(Formulation):
         self._gu = np.where(act[:, None], gu, -1)
         self._gp = np.where(act[:, None], gp, -1)
         self._mat_version = None
+        self._plans = None  # gather plans (made at the first gather)
+        self._nodal_n = False  # the nodal x_n of the step filled (gather path)
+        self._xe = np.zeros(system.n + 1)  # x with a trailing 0 (prescribed dofs: index -1)
+        self._Lpn = None  # (materials version, L p_n) of the step
         self._x_n = None
         self._dt = None
         self._force = None
@@ -269,6 +287,8 @@ class LargeStrain(Formulation):
     def begin_step(self, x_n, dt, force):
         self._sync_materials()
         self._x_n = np.asarray(x_n, dtype=float).copy()
+        self._nodal_n = False  # the nodal x_n and L p_n: once a step (gather path)
+        self._Lpn = None
         self._dt = float(dt)
         self._force = float(force)
         # modified: a fresh factor at each step's start; per_step=False: a refactorisation
@@ -356,15 +376,31 @@ class LargeStrain(Formulation):
             while len(self._memory) > MEMORY_STEPS:  # step cuts add substeps: bounded
                 self._memory.pop(next(iter(self._memory)))
 
+    def _to_nodes(self, x: np.ndarray, outs) -> None:
+        """The nodal (ur, uz, p) of ``x`` into ``outs`` (DofMap.scatter, in place)."""
+        xe = self._xe
+        xe[:-1] = x
+        d = self.system.dofs
+        for idx, out in zip((d.ur, d.uz, d.p), outs):
+            np.take(xe, idx, out=out)
+
     def _kernel(self, x: np.ndarray, want_tangent: bool) -> None:
         g = self.system.grid
-        ur, uz, p = self.system.dofs.scatter(x, g)
-        urn, uzn, _ = self.system.dofs.scatter(self._x_n, g)
-        for arr, v in zip(self._nodal, (ur, uz, p, urn, uzn)):
-            arr[:] = v
         f = self._f
         s = self.system
-        lsk.element_residual_tangent(
+        if self.assembly == "reference":
+            ur, uz, p = self.system.dofs.scatter(x, g)
+            urn, uzn, _ = self.system.dofs.scatter(self._x_n, g)
+            for arr, v in zip(self._nodal, (ur, uz, p, urn, uzn)):
+                arr[:] = v
+            kernel = lsr.element_residual_tangent_reference
+        else:
+            if not self._nodal_n:
+                self._to_nodes(self._x_n, (self._nodal[3], self._nodal[4], np.empty(g.n_nodes)))
+                self._nodal_n = True
+            self._to_nodes(x, self._nodal[:3])
+            kernel = lsk.element_residual_tangent
+        kernel(
             s._r, s._z, s._act, f["lam"], f["mu"], f["perm"], _LAWS[self.solid], self._dt,
             *self._nodal, int(want_tangent), f["fs"], f["fp"], f["mj"], f["md"], f["jmin"],
             f["Ke"], f["Qe"], f["He"], f["Ge"])
@@ -405,6 +441,54 @@ class LargeStrain(Formulation):
         return np.bincount(gp[ok] - self.n_u, weights=e_vals.ravel()[ok],
                            minlength=self.system.dofs.n_p)
 
+    def _gather_plans(self) -> dict:
+        """The gather plans (src, ptr) of the four CSR patterns and the two dof
+        vectors, made once per formulation (the grid and its dofs are fixed)."""
+        if self._plans is None:
+            s = self.system
+            gu, gp = self._gu.ravel(), self._gp.ravel()
+            self._plans = {
+                "K": s._sK.gather_plan(), "Q": s._sQ.gather_plan(), "P": s._sP.gather_plan(),
+                "u": GatherPlan.build(gu[gu >= 0], gu >= 0, self.n_u),
+                "p": GatherPlan.build((gp - self.n_u)[gp >= 0], gp >= 0, s.dofs.n_p),
+            }
+        return self._plans
+
+    def _gather_residual(self):
+        """(fs, fp, mj, md) on the dofs: :meth:`_vec_u` / :meth:`_vec_p` bit for bit."""
+        pl = self._gather_plans()
+        f = self._f
+        n_p = self.system.dofs.n_p
+        out = (np.empty(self.n_u), np.empty(self.n_u), np.empty(n_p), np.empty(n_p))
+        vals = [f[k].reshape(-1) for k in ("fs", "fp", "mj", "md")]
+        pu, pp = pl["u"], pl["p"]
+        gk.gather_residual(*vals, pu.src, pu.ptr, pp.src, pp.ptr, *out)
+        for plan, v, o in zip((pu, pu, pp, pp), vals, out):
+            plan.fix_long(v, o)
+        return out
+
+    def _gather_tangent(self):
+        """(K, Q, C = H + L, G) on the fixed patterns: the bincount of the element
+        blocks (:meth:`_Scatter.build`) bit for bit; fresh data arrays each call (a
+        kept factorisation's step system keeps its own)."""
+        s = self.system
+        pl = self._gather_plans()
+        f = self._f
+        sK, sQ, sP = s._sK, s._sQ, s._sP
+        dk, dq, dc, dg = (np.empty(sK.nnz), np.empty(sQ.nnz), np.empty(sP.nnz),
+                          np.empty(sQ.nnz))
+        L = s.L
+        vk, vq, vh, vg = (f[k].reshape(-1) for k in ("Ke", "Qe", "He", "Ge"))
+        pk, pq, pp = pl["K"], pl["Q"], pl["P"]
+        gk.gather_tangent(vk, vq, vh, vg, pk.src, pk.ptr, pq.src, pq.ptr, pp.src, pp.ptr,
+                          L.data, dk, dq, dc, dg)
+        pk.fix_long(vk, dk)
+        pq.fix_long(vq, dq)
+        pq.fix_long(vg, dg)
+        pp.fix_long(vh, dc, add=L.data)
+        csr = lambda d, sc: sp.csr_matrix((d, sc.indices, sc.indptr), shape=sc.shape)  # noqa: E731
+        return csr(dk, sK), csr(dq, sQ), csr(dc, sP), csr(dg, sQ)
+
     def residual(self, x):
         c = self._cached
         self._cached = None
@@ -415,12 +499,20 @@ class LargeStrain(Formulation):
         self._kernel(x, False)
         f = self._f
         n_u = self.n_u
-        fs = self._vec_u(f["fs"])
-        fp = self._vec_u(f["fp"])
-        mj = self._vec_p(f["mj"])
-        md = self._vec_p(f["md"])
         L = self.system.L
-        Lp, Lpn = L @ x[n_u:], L @ self._x_n[n_u:]
+        if self.assembly == "reference":
+            fs = self._vec_u(f["fs"])
+            fp = self._vec_u(f["fp"])
+            mj = self._vec_p(f["mj"])
+            md = self._vec_p(f["md"])
+            Lp, Lpn = L @ x[n_u:], L @ self._x_n[n_u:]
+        else:
+            fs, fp, mj, md = self._gather_residual()
+            Lp = L @ x[n_u:]
+            version = self.system.version
+            if self._Lpn is None or self._Lpn[0] != version:
+                self._Lpn = (version, L @ self._x_n[n_u:])
+            Lpn = self._Lpn[1]
         fext = self._force * self.unit_load
         r = np.concatenate([fext - fs - fp, mj + md + Lp - Lpn])
         nrm = np.linalg.norm
@@ -435,12 +527,15 @@ class LargeStrain(Formulation):
         self._kernel(x, True)
         s = self.system
         f = self._f
-        K = s._sK.build(f["Ke"])
-        Q = s._sQ.build(f["Qe"])
-        H = s._sP.build(f["He"])
-        L = s.L
-        C = sp.csr_matrix((H.data + L.data, H.indices, H.indptr), shape=H.shape)
-        self._Gt = s._sQ.build(f["Ge"])
+        if self.assembly == "reference":
+            K = s._sK.build(f["Ke"])
+            Q = s._sQ.build(f["Qe"])
+            H = s._sP.build(f["He"])
+            L = s.L
+            C = sp.csr_matrix((H.data + L.data, H.indices, H.indptr), shape=H.shape)
+            self._Gt = s._sQ.build(f["Ge"])
+        else:
+            K, Q, C, self._Gt = self._gather_tangent()
         st = self._step_system(K, Q, C)
         self._current = st
         self.stats["tangent_s"] += time.perf_counter() - t0

@@ -24,20 +24,26 @@ Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ)::
     md[e, 4]     dt int Grad N . K0 Grad p dV0,  K0 = J F^-1 k F^-T  (mm^3)
     jmin[e]      min over the Gauss points of J (> 0 required)
 
-and, when ``want_tangent`` is 1, the consistent tangent blocks::
+and, when ``want_tangent`` is 1 (a compile-time argument: the residual-only kernel
+is compiled separately), the consistent tangent blocks::
 
-    Ke[e, 8, 8]  int B^T A B dV0,  A = dP/dF (material + geometric + pressure parts)
+    Ke[e, 8, 8]  int B^T A B dV0,  A = dP/dF (material + geometric + pressure parts;
+                 symmetric: the lower triangle is computed and mirrored)
     Qe[e, 8, 4]  int B^T (J F^-T) N dV0     (= d fp / d p = d mj / d u, symmetric coupling)
     He[e, 4, 4]  dt int Grad N . K0 Grad N dV0
     Ge[e, 8, 4]  Ge[e, 2b + c, a] = dt int Grad N_a . (dK0 / du_bc) Grad p dV0
                  (the only non-symmetric part of the tangent: d md / d u)
 
-Solid laws (``law``): 0 St Venant-Kirchhoff, S = lam tr(E) I + 2 mu E; 1
+Solid laws (``law``, compile-time): 0 St Venant-Kirchhoff, S = lam tr(E) I + 2 mu E; 1
 compressible neo-Hookean of FEBio, S = mu (I - C^-1) + lam ln(J) C^-1. The
 push-forward F F : dS/dE of each is written in closed form (see the kernel).
 
-Lean scalar form with runtime loops (no static unrolls): compiles in a few
-seconds.
+Runtime loops over the Gauss points and the nodes; the index loops of the
+5-component gradient are static (their indices fold to constants, and with them
+the structural zeros of F, F^-1, C^-1 and B); the element blocks are summed in
+registers and written once; inactive elements are skipped (their blocks are left as they
+are: the assembly ignores them). Compiles in about 5 s (residual and tangent, one
+law).
 """
 import math
 
@@ -72,6 +78,22 @@ def _delta(a: ti.i32, b: ti.i32) -> ti.f64:
     return ti.select(a == b, 1.0, 0.0)
 
 
+#: _gi, _gJ and _delta as compile-time tables (for the static loops)
+GI = (0, 0, 1, 1, 2)
+GJ = (0, 1, 0, 1, 2)
+DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@ti.func
+def _brow(c: ti.template(), dNR: ti.f64, dNZ: ti.f64, NR: ti.f64):
+    """The row B[:, 2a + c] of node a (c static): (dN/dR, dN/dZ, 0, 0, N/R) for u_r,
+    (0, 0, dN/dR, dN/dZ, 0) for u_z."""
+    v = ti.Vector([0.0, 0.0, dNR, dNZ, 0.0])
+    if ti.static(c == 0):
+        v = ti.Vector([dNR, dNZ, 0.0, 0.0, NR])
+    return v
+
+
 @ti.func
 def _det_minus_one(H) -> ti.f64:
     """det(I + H) - 1 of the axisymmetric gradient H (rz block + hoop), without
@@ -98,9 +120,9 @@ def _log1p(x: ti.f64) -> ti.f64:
 @ti.kernel
 def element_residual_tangent(
     r_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
-    lam_e: F64_1D, mu_e: F64_1D, perm: F64_1D, law: ti.i32, dt: ti.f64,
+    lam_e: F64_1D, mu_e: F64_1D, perm: F64_1D, law: ti.template(), dt: ti.f64,
     ur: F64_1D, uz: F64_1D, p: F64_1D, ur_n: F64_1D, uz_n: F64_1D,
-    want_tangent: ti.i32,
+    want_tangent: ti.template(),
     fs: F64_2D, fp: F64_2D, mj: F64_2D, md: F64_2D, jmin: F64_1D,
     Ke: F64_3D, Qe: F64_3D, He: F64_3D, Ge: F64_3D,
 ):
@@ -204,7 +226,7 @@ def element_residual_tangent(
                     lnJ = _log1p(jm1)
                 Eg = 0.5 * (Hm + Hm.transpose() + Hm.transpose() @ Hm)
                 S = ti.Matrix.zero(ti.f64, 3, 3)
-                if law == LAW_SVK:
+                if ti.static(law == LAW_SVK):
                     trE = Eg[0, 0] + Eg[1, 1] + Eg[2, 2]
                     S = lam * trE * ti.Matrix.identity(ti.f64, 3) + 2.0 * mu * Eg
                 else:  # I - C^-1 = 2 C^-1 E
@@ -213,11 +235,9 @@ def element_residual_tangent(
                 # J F^-T and the gradient components of P_s, as 5-vectors
                 jv = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
                 ps = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
-                for g in range(5):
-                    ii = _gi(g)
-                    JJ = _gJ(g)
-                    jv[g] = Jq * Fi[JJ, ii]
-                    ps[g] = Ps[ii, JJ]
+                for g in ti.static(range(5)):
+                    jv[g] = Jq * Fi[GJ[g], GI[g]]
+                    ps[g] = Ps[GI[g], GJ[g]]
                 # pulled-back permeability K0 = J k F^-1 F^-T (R, Z block)
                 K0 = ti.Matrix([[Jq * k * Ci[0, 0], Jq * k * Ci[0, 1]],
                                 [Jq * k * Ci[1, 0], Jq * k * Ci[1, 1]]])
@@ -232,70 +252,67 @@ def element_residual_tangent(
                     fpl[2 * a + 1] -= w * pg * Bz.dot(jv)
                     mjl[a] += w * Nv[a] * djn
                     mdl[a] += dt * w * (dR[a] * qR + dZ[a] * qZ)
-                if want_tangent != 0:
-                    # A[g, h] = dP_g / dF_h
+                if ti.static(want_tangent != 0):
+                    # A[g, h] = dP_g / dF_h: geometric part + sum_IK F_iI F_kK dS_IJ/dE_KL
+                    # in closed form: SVK lam F_iJ F_kL + mu (b_ik d_JL + F_iL F_kJ),
+                    # b = F F^T; neo-Hookean (F C^-1 = F^-T, F C^-1 F^T = I)
+                    # lam Fi_Ji Fi_Lk + (mu - lam ln J)(d_ik Ci_JL + Fi_Li Fi_Jk); minus
+                    # the pressure part p J (Fi_Lk Fi_Ji - Fi_Jk Fi_Li). The indices are
+                    # compile-time constants (static loops): the structural zeros of F,
+                    # F^-1 and C^-1 fold away
                     A = ti.Matrix.zero(ti.f64, 5, 5)
                     bm = F @ F.transpose()
-                    for g in range(5):
-                        ii = _gi(g)
-                        JJ = _gJ(g)
-                        for h in range(5):
-                            kk = _gi(h)
-                            LL = _gJ(h)
-                            # geometric part + sum_IK F_iI F_kK dS_IJ/dE_KL in closed form:
-                            # SVK lam F_iJ F_kL + mu (b_ik d_JL + F_iL F_kJ), b = F F^T;
-                            # neo-Hookean (F C^-1 = F^-T, F C^-1 F^T = I)
-                            # lam Fi_Ji Fi_Lk + (mu - lam ln J)(d_ik Ci_JL + Fi_Li Fi_Jk)
-                            v = _delta(ii, kk) * S[JJ, LL]
-                            if law == LAW_SVK:
-                                v += lam * F[ii, JJ] * F[kk, LL] + mu * (
-                                    bm[ii, kk] * _delta(JJ, LL) + F[ii, LL] * F[kk, JJ])
-                            else:
-                                v += lam * Fi[JJ, ii] * Fi[LL, kk] + (mu - lam * lnJ) * (
-                                    _delta(ii, kk) * Ci[JJ, LL] + Fi[LL, ii] * Fi[JJ, kk])
+                    if ti.static(law == LAW_SVK):
+                        for g, h in ti.static(ti.ndrange(5, 5)):
+                            ii, JJ, kk, LL = ti.static(GI[g], GJ[g], GI[h], GJ[h])
+                            v = DELTA[ii][kk] * S[JJ, LL]
+                            v += lam * F[ii, JJ] * F[kk, LL] + mu * (
+                                bm[ii, kk] * DELTA[JJ][LL] + F[ii, LL] * F[kk, JJ])
                             v -= pg * Jq * (Fi[LL, kk] * Fi[JJ, ii] - Fi[JJ, kk] * Fi[LL, ii])
                             A[g, h] = v
-                    # dK0_IJ / dF_h (I, J in R, Z) contracted: Grad N_a . dK0/dF_h . Grad p
+                    else:
+                        for g, h in ti.static(ti.ndrange(5, 5)):
+                            ii, JJ, kk, LL = ti.static(GI[g], GJ[g], GI[h], GJ[h])
+                            v = DELTA[ii][kk] * S[JJ, LL]
+                            v += lam * Fi[JJ, ii] * Fi[LL, kk] + (mu - lam * lnJ) * (
+                                DELTA[ii][kk] * Ci[JJ, LL] + Fi[LL, ii] * Fi[JJ, kk])
+                            v -= pg * Jq * (Fi[LL, kk] * Fi[JJ, ii] - Fi[JJ, kk] * Fi[LL, ii])
+                            A[g, h] = v
+                    # dK0_IJ / dF_h (I, J in R, Z), then contracted:
+                    # dKg[a, h] = Grad N_a . dK0/dF_h . Grad p
+                    dk = ti.Matrix.zero(ti.f64, 5, 4)  # dk[h, 2 I + J]
+                    for h, I, J in ti.static(ti.ndrange(5, 2, 2)):
+                        kk, LL = ti.static(GI[h], GJ[h])
+                        cLJ = Ci[LL, J] if ti.static(LL < 2) else 0.0
+                        cIL = Ci[I, LL] if ti.static(LL < 2) else 0.0
+                        dk[h, 2 * I + J] = Jq * k * (Fi[LL, kk] * Ci[I, J] - Fi[I, kk] * cLJ
+                                                     - cIL * Fi[J, kk])
                     dKg = ti.Matrix.zero(ti.f64, 4, 5)
-                    for h in range(5):
-                        kk = _gi(h)
-                        LL = _gJ(h)
-                        for a in range(4):
+                    for a in range(4):
+                        for h in ti.static(range(5)):
                             s = 0.0
-                            for I in range(2):
-                                ga = ti.select(I == 0, dR[a], dZ[a])
-                                for J in range(2):
-                                    gpJ = ti.select(J == 0, gpR, gpZ)
-                                    cLJ = 0.0
-                                    cIL = 0.0
-                                    if LL < 2:
-                                        cLJ = Ci[LL, J]
-                                        cIL = Ci[I, LL]
-                                    dk = Jq * k * (Fi[LL, kk] * Ci[I, J] - Fi[I, kk] * cLJ
-                                                   - cIL * Fi[J, kk])
-                                    s += ga * dk * gpJ
+                            for I, J in ti.static(ti.ndrange(2, 2)):
+                                ga = dR[a] if ti.static(I == 0) else dZ[a]
+                                gpJ = gpR if ti.static(J == 0) else gpZ
+                                s += ga * dk[h, 2 * I + J] * gpJ
                             dKg[a, h] = s
                     for a in range(4):
-                        for c in range(2):
-                            Ba = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
-                            if c == 0:
-                                Ba = ti.Vector([dR[a], dZ[a], 0.0, 0.0, Nv[a] / R])
-                            else:
-                                Ba = ti.Vector([0.0, 0.0, dR[a], dZ[a], 0.0])
+                        for c in ti.static(range(2)):
+                            Ba = _brow(c, dR[a], dZ[a], Nv[a] / R)
                             ABa = A @ Ba  # A[g, :] . B[:, ac]
-                            for b in range(4):
-                                for d in range(2):
-                                    Bb = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
-                                    if d == 0:
-                                        Bb = ti.Vector([dR[b], dZ[b], 0.0, 0.0, Nv[b] / R])
-                                    else:
-                                        Bb = ti.Vector([0.0, 0.0, dR[b], dZ[b], 0.0])
-                                    Kl[2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
+                            # the lower triangle (row >= column) of the symmetric
+                            # K_T = B^T A B (A = dP/dF has the major symmetry of a
+                            # hyperelastic law and of d(J F^-T)/dF); mirrored on writing
+                            for b in range(a, 4):
+                                for d in ti.static(range(2)):
+                                    if ti.static(d >= c) or b > a:
+                                        Bb = _brow(d, dR[b], dZ[b], Nv[b] / R)
+                                        Kl[2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
                             bj = Ba.dot(jv)
                             for b in range(4):
                                 Ql[2 * a + c, b] += w * bj * Nv[b]
                                 s = 0.0
-                                for h in range(5):
+                                for h in ti.static(range(5)):
                                     s += dKg[b, h] * Ba[h]
                                 Gl[2 * a + c, b] += dt * w * s
                     for a in range(4):
@@ -309,10 +326,10 @@ def element_residual_tangent(
             for a in range(4):
                 mj[e, a] = mjl[a]
                 md[e, a] = mdl[a]
-            if want_tangent != 0:
+            if ti.static(want_tangent != 0):
                 for a in range(8):
                     for b in range(8):
-                        Ke[e, a, b] = Kl[a, b]
+                        Ke[e, a, b] = Kl[ti.max(a, b), ti.min(a, b)]
                     for b in range(4):
                         Qe[e, a, b] = Ql[a, b]
                         Ge[e, a, b] = Gl[a, b]
