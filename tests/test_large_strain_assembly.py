@@ -60,7 +60,8 @@ def _bincount(fo):
     """K, Q, C, G of the last tangent's element arrays by _Scatter.build (bincount)."""
     s, f = fo.system, fo._f
     H = s._sP.build(f["He"])
-    return {"K": s._sK.build(f["Ke"]), "Q": s._sQ.build(f["Qe"]), "G": s._sQ.build(f["Ge"]),
+    return {"K": s._sK.build(fo.element_stiffness()), "Q": s._sQ.build(f["Qe"]),
+            "G": s._sQ.build(f["Ge"]),
             "C": sp.csr_matrix((H.data + s.L.data, H.indices, H.indptr), shape=H.shape)}
 
 

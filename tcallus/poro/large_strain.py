@@ -158,6 +158,18 @@ def preconditioned_gmres(apply_A, apply_M, b: np.ndarray, weights: np.ndarray,
                       f"iterations (weighted residual {beta / bn:.2e} > {rtol:.1e})")
 
 
+def _packed(plan: GatherPlan) -> GatherPlan:
+    """The gather plan of the full (ne, 8, 8) element stiffness on the packed lower
+    triangles (ne, 36) of the kernel: the same slots, contributions and order, each
+    upper entry read from its mirror (the same value)."""
+    def remap(src):
+        e, ab = np.divmod(src.astype(np.int64), 64)
+        return e * lsk.KE_PACKED_SIZE + lsk.KE_PACKED.ravel()[ab]
+
+    return GatherPlan(remap(plan.src).astype(np.int32), plan.ptr, plan.long_slots,
+                      remap(plan.long_src), plan.long_ids)
+
+
 def _rel(res: Residual, n_u: int) -> float:
     """max(|R_u| / s_u, |R_p| / s_p) (the Newton driver's relative residual)."""
     ru, rp = np.linalg.norm(res.r[:n_u]), np.linalg.norm(res.r[n_u:])
@@ -223,9 +235,12 @@ class LargeStrain(Formulation):
         ne, nn = g.n_elements, g.n_nodes
         # numpy arrays as the kernel's ndarray arguments (Taichi passes host arrays
         # by pointer on the CPU: no to_numpy copies, 14 ms a tangent at level 1)
+        # (Ke: the full 8 x 8 blocks of the reference kernel, or the packed lower
+        # triangles of the gather path's kernel)
+        ke = (ne, 8, 8) if assembly == "reference" else (ne, lsk.KE_PACKED_SIZE)
         self._f = {name: np.zeros(shape) for name, shape in (
             ("fs", (ne, 8)), ("fp", (ne, 8)), ("mj", (ne, 4)), ("md", (ne, 4)), ("jmin", ne),
-            ("Ke", (ne, 8, 8)), ("Qe", (ne, 8, 4)), ("He", (ne, 4, 4)), ("Ge", (ne, 8, 4)),
+            ("Ke", ke), ("Qe", (ne, 8, 4)), ("He", (ne, 4, 4)), ("Ge", (ne, 8, 4)),
             ("lam", ne), ("mu", ne), ("perm", ne))}
         self._nodal = [np.zeros(nn) for _ in range(5)]
         gu, gp = system.dofs.element_dofs(g)
@@ -448,11 +463,18 @@ class LargeStrain(Formulation):
             s = self.system
             gu, gp = self._gu.ravel(), self._gp.ravel()
             self._plans = {
-                "K": s._sK.gather_plan(), "Q": s._sQ.gather_plan(), "P": s._sP.gather_plan(),
+                "K": _packed(s._sK.gather_plan()), "Q": s._sQ.gather_plan(),
+                "P": s._sP.gather_plan(),
                 "u": GatherPlan.build(gu[gu >= 0], gu >= 0, self.n_u),
                 "p": GatherPlan.build((gp - self.n_u)[gp >= 0], gp >= 0, s.dofs.n_p),
             }
         return self._plans
+
+    def element_stiffness(self) -> np.ndarray:
+        """(ne, 8, 8): the element stiffness blocks of the last tangent (unpacked from
+        their lower triangles on the gather path)."""
+        Ke = self._f["Ke"]
+        return Ke if Ke.ndim == 3 else Ke[:, lsk.KE_PACKED]
 
     def _gather_residual(self):
         """(fs, fp, mj, md) on the dofs: :meth:`_vec_u` / :meth:`_vec_p` bit for bit."""

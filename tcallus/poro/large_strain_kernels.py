@@ -16,7 +16,8 @@ and the variation of F by the shape function of node a in direction c is
 the row B[g, 2a + c] (c = r: (dN/dR, dN/dZ, 0, 0, N/R), c = z: (0, 0, dN/dR,
 dN/dZ, 0)).
 
-Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ)::
+Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ), when
+``want_tangent`` is 0::
 
     fs[e, 8]     int B^T P_s dV0,  P_s = F S(E)                     (N)
     fp[e, 8]     int B^T (-J p F^-T) dV0                            (N)
@@ -24,11 +25,12 @@ Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ)::
     md[e, 4]     dt int Grad N . K0 Grad p dV0,  K0 = J F^-1 k F^-T  (mm^3)
     jmin[e]      min over the Gauss points of J (> 0 required)
 
-and, when ``want_tangent`` is 1 (a compile-time argument: the residual-only kernel
-is compiled separately), the consistent tangent blocks::
+or, when ``want_tangent`` is 1 (a compile-time argument: the residual and the tangent
+kernel are compiled separately), jmin and the consistent tangent blocks (fs, fp, mj, md
+are left as they are)::
 
-    Ke[e, 8, 8]  int B^T A B dV0,  A = dP/dF (material + geometric + pressure parts;
-                 symmetric: the lower triangle is computed and mirrored)
+    Ke[e, 36]    int B^T A B dV0,  A = dP/dF (material + geometric + pressure parts),
+                 symmetric: its lower triangle, packed (KE_PACKED)
     Qe[e, 8, 4]  int B^T (J F^-T) N dV0     (= d fp / d p = d mj / d u, symmetric coupling)
     He[e, 4, 4]  dt int Grad N . K0 Grad N dV0
     Ge[e, 8, 4]  Ge[e, 2b + c, a] = dt int Grad N_a . (dK0 / du_bc) Grad p dV0
@@ -47,6 +49,7 @@ law).
 """
 import math
 
+import numpy as np
 import taichi as ti
 
 from .elements import _sx, _sy  # reference-node coordinates of the Q1 element: one definition
@@ -77,6 +80,12 @@ def _gJ(g: ti.i32) -> ti.i32:
 def _delta(a: ti.i32, b: ti.i32) -> ti.f64:
     return ti.select(a == b, 1.0, 0.0)
 
+
+#: the packed lower triangle of the symmetric element stiffness: Ke[e, KE_PACKED[a, b]]
+#: is K_e[a, b] (row >= column at a(a+1)/2 + b), 36 of 64 entries
+KE_PACKED = np.array([[max(a, b) * (max(a, b) + 1) // 2 + min(a, b) for b in range(8)]
+                      for a in range(8)])
+KE_PACKED_SIZE = 36
 
 #: _gi, _gJ and _delta as compile-time tables (for the static loops)
 GI = (0, 0, 1, 1, 2)
@@ -124,7 +133,7 @@ def element_residual_tangent(
     ur: F64_1D, uz: F64_1D, p: F64_1D, ur_n: F64_1D, uz_n: F64_1D,
     want_tangent: ti.template(),
     fs: F64_2D, fp: F64_2D, mj: F64_2D, md: F64_2D, jmin: F64_1D,
-    Ke: F64_3D, Qe: F64_3D, He: F64_3D, Ge: F64_3D,
+    Ke: F64_2D, Qe: F64_3D, He: F64_3D, Ge: F64_3D,
 ):
     nz = z_nodes.shape[0] - 1
     ne = (r_nodes.shape[0] - 1) * nz
@@ -148,15 +157,13 @@ def element_residual_tangent(
             vp = ti.Vector([0.0, 0.0, 0.0, 0.0])
             vrn = ti.Vector([0.0, 0.0, 0.0, 0.0])
             vzn = ti.Vector([0.0, 0.0, 0.0, 0.0])
-            for a in range(4):
-                ia = i + ti.select((a == 1) | (a == 2), 1, 0)
-                ja = j + ti.select(a >= 2, 1, 0)
-                n = ia * m + ja
-                vr[a] = ur[n]
-                vz[a] = uz[n]
-                vp[a] = p[n]
-                vrn[a] = ur_n[n]
-                vzn[a] = uz_n[n]
+            for sa in ti.static(range(4)):  # static node loops: values in registers
+                n = (i + ti.static(1 if sa in (1, 2) else 0)) * m + j + ti.static(sa // 2)
+                vr[sa] = ur[n]
+                vz[sa] = uz[n]
+                vp[sa] = p[n]
+                vrn[sa] = ur_n[n]
+                vzn[sa] = uz_n[n]
             # the element's blocks, summed over the Gauss points in registers (0 + q0 +
             # q1 + q2 + q3, the order of the reference kernel) and written once
             fsl = ti.Vector.zero(ti.f64, 8)
@@ -176,12 +183,12 @@ def element_residual_tangent(
                 Nv = ti.Vector([0.0, 0.0, 0.0, 0.0])
                 dR = ti.Vector([0.0, 0.0, 0.0, 0.0])
                 dZ = ti.Vector([0.0, 0.0, 0.0, 0.0])
-                for a in range(4):
-                    xa = _sx(a)
-                    ya = _sy(a)
-                    Nv[a] = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
-                    dR[a] = 0.5 * xa * (1.0 + ya * eta) / hr
-                    dZ[a] = 0.5 * ya * (1.0 + xa * xi) / hz
+                for sa in ti.static(range(4)):
+                    xa = _sx(sa)
+                    ya = _sy(sa)
+                    Nv[sa] = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
+                    dR[sa] = 0.5 * xa * (1.0 + ya * eta) / hr
+                    dZ[sa] = 0.5 * ya * (1.0 + xa * xi) / hz
                 # displacement gradients H = F - I accumulated as such (forming F
                 # first would round H to 1e-16 absolute: 1e-9 N of noise in the
                 # 20 GPa cortex, above the small-load limit's residuals)
@@ -190,20 +197,20 @@ def element_residual_tangent(
                 pg = 0.0
                 gpR = 0.0
                 gpZ = 0.0
-                for a in range(4):
-                    Hm[0, 0] += dR[a] * vr[a]
-                    Hm[0, 1] += dZ[a] * vr[a]
-                    Hm[1, 0] += dR[a] * vz[a]
-                    Hm[1, 1] += dZ[a] * vz[a]
-                    Hm[2, 2] += Nv[a] * vr[a] / R
-                    Hn[0, 0] += dR[a] * vrn[a]
-                    Hn[0, 1] += dZ[a] * vrn[a]
-                    Hn[1, 0] += dR[a] * vzn[a]
-                    Hn[1, 1] += dZ[a] * vzn[a]
-                    Hn[2, 2] += Nv[a] * vrn[a] / R
-                    pg += Nv[a] * vp[a]
-                    gpR += dR[a] * vp[a]
-                    gpZ += dZ[a] * vp[a]
+                for sa in ti.static(range(4)):
+                    Hm[0, 0] += dR[sa] * vr[sa]
+                    Hm[0, 1] += dZ[sa] * vr[sa]
+                    Hm[1, 0] += dR[sa] * vz[sa]
+                    Hm[1, 1] += dZ[sa] * vz[sa]
+                    Hm[2, 2] += Nv[sa] * vr[sa] / R
+                    Hn[0, 0] += dR[sa] * vrn[sa]
+                    Hn[0, 1] += dZ[sa] * vrn[sa]
+                    Hn[1, 0] += dR[sa] * vzn[sa]
+                    Hn[1, 1] += dZ[sa] * vzn[sa]
+                    Hn[2, 2] += Nv[sa] * vrn[sa] / R
+                    pg += Nv[sa] * vp[sa]
+                    gpR += dR[sa] * vp[sa]
+                    gpZ += dZ[sa] * vp[sa]
                 F = ti.Matrix.identity(ti.f64, 3) + Hm
                 J2 = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
                 Jq = J2 * F[2, 2]
@@ -243,15 +250,16 @@ def element_residual_tangent(
                                 [Jq * k * Ci[1, 0], Jq * k * Ci[1, 1]]])
                 qR = K0[0, 0] * gpR + K0[0, 1] * gpZ
                 qZ = K0[1, 0] * gpR + K0[1, 1] * gpZ
-                for a in range(4):
-                    Br = ti.Vector([dR[a], dZ[a], 0.0, 0.0, Nv[a] / R])
-                    Bz = ti.Vector([0.0, 0.0, dR[a], dZ[a], 0.0])
-                    fsl[2 * a] += w * Br.dot(ps)
-                    fsl[2 * a + 1] += w * Bz.dot(ps)
-                    fpl[2 * a] -= w * pg * Br.dot(jv)
-                    fpl[2 * a + 1] -= w * pg * Bz.dot(jv)
-                    mjl[a] += w * Nv[a] * djn
-                    mdl[a] += dt * w * (dR[a] * qR + dZ[a] * qZ)
+                if ti.static(want_tangent == 0):  # the tangent kernel leaves them
+                    for sa in ti.static(range(4)):
+                        Br = ti.Vector([dR[sa], dZ[sa], 0.0, 0.0, Nv[sa] / R])
+                        Bz = ti.Vector([0.0, 0.0, dR[sa], dZ[sa], 0.0])
+                        fsl[2 * sa] += w * Br.dot(ps)
+                        fsl[2 * sa + 1] += w * Bz.dot(ps)
+                        fpl[2 * sa] -= w * pg * Br.dot(jv)
+                        fpl[2 * sa + 1] -= w * pg * Bz.dot(jv)
+                        mjl[sa] += w * Nv[sa] * djn
+                        mdl[sa] += dt * w * (dR[sa] * qR + dZ[sa] * qZ)
                 if ti.static(want_tangent != 0):
                     # A[g, h] = dP_g / dF_h: geometric part + sum_IK F_iI F_kK dS_IJ/dE_KL
                     # in closed form: SVK lam F_iJ F_kL + mu (b_ik d_JL + F_iL F_kJ),
@@ -320,16 +328,17 @@ def element_residual_tangent(
                             Hl[a, b] += dt * w * (
                                 dR[a] * (K0[0, 0] * dR[b] + K0[0, 1] * dZ[b])
                                 + dZ[a] * (K0[1, 0] * dR[b] + K0[1, 1] * dZ[b]))
-            for a in range(8):
-                fs[e, a] = fsl[a]
-                fp[e, a] = fpl[a]
-            for a in range(4):
-                mj[e, a] = mjl[a]
-                md[e, a] = mdl[a]
-            if ti.static(want_tangent != 0):
+            if ti.static(want_tangent == 0):
                 for a in range(8):
-                    for b in range(8):
-                        Ke[e, a, b] = Kl[ti.max(a, b), ti.min(a, b)]
+                    fs[e, a] = fsl[a]
+                    fp[e, a] = fpl[a]
+                for a in range(4):
+                    mj[e, a] = mjl[a]
+                    md[e, a] = mdl[a]
+            else:
+                for a in range(8):
+                    for b in range(a + 1):
+                        Ke[e, a * (a + 1) // 2 + b] = Kl[a, b]
                     for b in range(4):
                         Qe[e, a, b] = Ql[a, b]
                         Ge[e, a, b] = Gl[a, b]
