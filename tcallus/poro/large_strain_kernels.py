@@ -148,6 +148,11 @@ def element_residual_tangent(
             hr = r_nodes[i + 1] - r0
             z0 = z_nodes[j]
             hz = z_nodes[j + 1] - z0
+            # the tangent kernel multiplies by reciprocals (~25 divisions a Gauss point
+            # fewer); the residual kernel divides, as the reference (its cancelling
+            # element forces of the stiff cortex would carry the difference: 2e-13)
+            ihr = 1.0 / hr
+            ihz = 1.0 / hz
             lam = lam_e[e]
             mu = mu_e[e]
             k = perm[e]
@@ -180,6 +185,7 @@ def element_residual_tangent(
                 eta = _sy(q) * gq
                 R = r0 + 0.5 * (1.0 + xi) * hr
                 w = TWO_PI * R * 0.25 * hr * hz
+                iR = 1.0 / R
                 Nv = ti.Vector([0.0, 0.0, 0.0, 0.0])
                 dR = ti.Vector([0.0, 0.0, 0.0, 0.0])
                 dZ = ti.Vector([0.0, 0.0, 0.0, 0.0])
@@ -187,8 +193,10 @@ def element_residual_tangent(
                     xa = _sx(sa)
                     ya = _sy(sa)
                     Nv[sa] = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
-                    dR[sa] = 0.5 * xa * (1.0 + ya * eta) / hr
-                    dZ[sa] = 0.5 * ya * (1.0 + xa * xi) / hz
+                    dR[sa] = 0.5 * xa * (1.0 + ya * eta) * ihr if ti.static(want_tangent) \
+                        else 0.5 * xa * (1.0 + ya * eta) / hr
+                    dZ[sa] = 0.5 * ya * (1.0 + xa * xi) * ihz if ti.static(want_tangent) \
+                        else 0.5 * ya * (1.0 + xa * xi) / hz
                 # displacement gradients H = F - I accumulated as such (forming F
                 # first would round H to 1e-16 absolute: 1e-9 N of noise in the
                 # 20 GPa cortex, above the small-load limit's residuals)
@@ -202,12 +210,14 @@ def element_residual_tangent(
                     Hm[0, 1] += dZ[sa] * vr[sa]
                     Hm[1, 0] += dR[sa] * vz[sa]
                     Hm[1, 1] += dZ[sa] * vz[sa]
-                    Hm[2, 2] += Nv[sa] * vr[sa] / R
+                    Hm[2, 2] += Nv[sa] * vr[sa] * iR if ti.static(want_tangent) \
+                        else Nv[sa] * vr[sa] / R
                     Hn[0, 0] += dR[sa] * vrn[sa]
                     Hn[0, 1] += dZ[sa] * vrn[sa]
                     Hn[1, 0] += dR[sa] * vzn[sa]
                     Hn[1, 1] += dZ[sa] * vzn[sa]
-                    Hn[2, 2] += Nv[sa] * vrn[sa] / R
+                    Hn[2, 2] += Nv[sa] * vrn[sa] * iR if ti.static(want_tangent) \
+                        else Nv[sa] * vrn[sa] / R
                     pg += Nv[sa] * vp[sa]
                     gpR += dR[sa] * vp[sa]
                     gpZ += dZ[sa] * vp[sa]
@@ -222,10 +232,17 @@ def element_residual_tangent(
                 # F^-1 (zero where J <= 0 would divide by zero: the caller stops there)
                 Fi = ti.Matrix.zero(ti.f64, 3, 3)
                 if J2 != 0.0 and F[2, 2] != 0.0:
-                    Fi[0, 0] = F[1, 1] / J2
-                    Fi[0, 1] = -F[0, 1] / J2
-                    Fi[1, 0] = -F[1, 0] / J2
-                    Fi[1, 1] = F[0, 0] / J2
+                    if ti.static(want_tangent):
+                        iJ2 = 1.0 / J2
+                        Fi[0, 0] = F[1, 1] * iJ2
+                        Fi[0, 1] = -F[0, 1] * iJ2
+                        Fi[1, 0] = -F[1, 0] * iJ2
+                        Fi[1, 1] = F[0, 0] * iJ2
+                    else:
+                        Fi[0, 0] = F[1, 1] / J2
+                        Fi[0, 1] = -F[0, 1] / J2
+                        Fi[1, 0] = -F[1, 0] / J2
+                        Fi[1, 1] = F[0, 0] / J2
                     Fi[2, 2] = 1.0 / F[2, 2]
                 Ci = Fi @ Fi.transpose()
                 lnJ = 0.0
@@ -306,7 +323,7 @@ def element_residual_tangent(
                             dKg[a, h] = s
                     for a in range(4):
                         for c in ti.static(range(2)):
-                            Ba = _brow(c, dR[a], dZ[a], Nv[a] / R)
+                            Ba = _brow(c, dR[a], dZ[a], Nv[a] * iR)
                             ABa = A @ Ba  # A[g, :] . B[:, ac]
                             # the lower triangle (row >= column) of the symmetric
                             # K_T = B^T A B (A = dP/dF has the major symmetry of a
@@ -314,7 +331,7 @@ def element_residual_tangent(
                             for b in range(a, 4):
                                 for d in ti.static(range(2)):
                                     if ti.static(d >= c) or b > a:
-                                        Bb = _brow(d, dR[b], dZ[b], Nv[b] / R)
+                                        Bb = _brow(d, dR[b], dZ[b], Nv[b] * iR)
                                         Kl[2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
                             bj = Ba.dot(jv)
                             for b in range(4):
