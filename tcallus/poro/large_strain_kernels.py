@@ -44,8 +44,8 @@ Runtime loops over the Gauss points and the nodes; the index loops of the
 5-component gradient are static (their indices fold to constants, and with them
 the structural zeros of F, F^-1, C^-1 and B); the element blocks are summed in
 registers and written once; inactive elements are skipped (their blocks are left as they
-are: the assembly ignores them). Compiles in about 5 s (residual and tangent, one
-law).
+are: the assembly ignores them). Cold compile on the 2-vCPU machine: ~2.5 s the
+residual kernel, ~4 s the tangent kernel (one law each).
 """
 import math
 
@@ -93,13 +93,30 @@ GJ = (0, 1, 0, 1, 2)
 DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
+# The row B[:, 2a + c] of node a is (dN/dR, dN/dZ, 0, 0, N/R) for u_r (c = 0) and
+# (0, 0, dN/dR, dN/dZ, 0) for u_z (c = 1); the products with it are written with its
+# non-zero entries only (c static), in the order of the full dot products (the zero
+# terms add exactly nothing), which keeps the compiler's work small.
 @ti.func
-def _brow(c: ti.template(), dNR: ti.f64, dNZ: ti.f64, NR: ti.f64):
-    """The row B[:, 2a + c] of node a (c static): (dN/dR, dN/dZ, 0, 0, N/R) for u_r,
-    (0, 0, dN/dR, dN/dZ, 0) for u_z."""
-    v = ti.Vector([0.0, 0.0, dNR, dNZ, 0.0])
+def _brow_dot(c: ti.template(), dNR: ti.f64, dNZ: ti.f64, NR: ti.f64, v) -> ti.f64:
+    """B[:, 2a + c] . v for a 5-vector v."""
+    s = 0.0
     if ti.static(c == 0):
-        v = ti.Vector([dNR, dNZ, 0.0, 0.0, NR])
+        s = dNR * v[0] + dNZ * v[1] + NR * v[4]
+    else:
+        s = dNR * v[2] + dNZ * v[3]
+    return s
+
+
+@ti.func
+def _a_brow(A, c: ti.template(), dNR: ti.f64, dNZ: ti.f64, NR: ti.f64):
+    """A @ B[:, 2a + c] for the 5 x 5 A."""
+    v = ti.Vector.zero(ti.f64, 5)
+    for g in ti.static(range(5)):
+        if ti.static(c == 0):
+            v[g] = A[g, 0] * dNR + A[g, 1] * dNZ + A[g, 4] * NR
+        else:
+            v[g] = A[g, 2] * dNR + A[g, 3] * dNZ
     return v
 
 
@@ -322,23 +339,25 @@ def element_residual_tangent(
                                 s += ga * dk[h, 2 * I + J] * gpJ
                             dKg[a, h] = s
                     for a in range(4):
+                        NRa = Nv[a] * iR
                         for c in ti.static(range(2)):
-                            Ba = _brow(c, dR[a], dZ[a], Nv[a] * iR)
-                            ABa = A @ Ba  # A[g, :] . B[:, ac]
+                            ABa = _a_brow(A, c, dR[a], dZ[a], NRa)  # A[g, :] . B[:, ac]
                             # the lower triangle (row >= column) of the symmetric
                             # K_T = B^T A B (A = dP/dF has the major symmetry of a
                             # hyperelastic law and of d(J F^-T)/dF); mirrored on writing
                             for b in range(a, 4):
                                 for d in ti.static(range(2)):
                                     if ti.static(d >= c) or b > a:
-                                        Bb = _brow(d, dR[b], dZ[b], Nv[b] * iR)
-                                        Kl[2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
-                            bj = Ba.dot(jv)
+                                        Kl[2 * b + d, 2 * a + c] += w * _brow_dot(
+                                            d, dR[b], dZ[b], Nv[b] * iR, ABa)
+                            bj = _brow_dot(c, dR[a], dZ[a], NRa, jv)
                             for b in range(4):
                                 Ql[2 * a + c, b] += w * bj * Nv[b]
                                 s = 0.0
-                                for h in ti.static(range(5)):
-                                    s += dKg[b, h] * Ba[h]
+                                if ti.static(c == 0):
+                                    s = dKg[b, 0] * dR[a] + dKg[b, 1] * dZ[a] + dKg[b, 4] * NRa
+                                else:
+                                    s = dKg[b, 2] * dR[a] + dKg[b, 3] * dZ[a]
                                 Gl[2 * a + c, b] += dt * w * s
                     for a in range(4):
                         for b in range(4):
