@@ -56,14 +56,23 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..linsolve.base import SolverError, StepSystem
+from . import gather_kernels as gk
 from . import large_strain_kernels as lsk
-from .assembly import PoroSystem
+from . import large_strain_reference as lsr
+from .assembly import GatherPlan, PoroSystem
 from .formulation import Formulation, Residual
 from .hyperelastic import SOLIDS, green_lagrange, cauchy
 
 log = logging.getLogger(__name__)
 
 NEWTON_METHODS = ("full", "modified")
+#: "gather": the element kernel with register accumulation, then the CSR data and the
+#: residual vectors summed by the deterministic gather kernels
+#: (:mod:`~tcallus.poro.gather_kernels`, bitwise the bincount of the same element
+#: arrays); "reference": the kernel before it (:mod:`~tcallus.poro.large_strain_reference`)
+#: with the bincount scatter (:class:`~tcallus.poro.assembly._Scatter`), for tests and
+#: ``bench/large_strain_assembly.py``
+ASSEMBLY_METHODS = ("gather", "reference")
 STIMULUS_STRAINS = ("green-lagrange", "logarithmic")
 #: precisions of the factor's solves inside GMRES (the factor is computed in double)
 PRECISIONS = ("single", "double")
@@ -155,6 +164,18 @@ def preconditioned_gmres(apply_A, apply_M, b: np.ndarray, weights: np.ndarray,
                       f"iterations (weighted residual {beta / bn:.2e} > {rtol:.1e})")
 
 
+def _packed(plan: GatherPlan) -> GatherPlan:
+    """The gather plan of the full (ne, 8, 8) element stiffness on the packed lower
+    triangles (ne, 36) of the kernel: the same slots, contributions and order, each
+    upper entry read from its mirror (the same value)."""
+    def remap(src):
+        e, ab = np.divmod(src.astype(np.int64), 64)
+        return e * lsk.KE_PACKED_SIZE + lsk.KE_PACKED.ravel()[ab]
+
+    return GatherPlan(remap(plan.src).astype(np.int32), plan.ptr, plan.long_slots,
+                      remap(plan.long_src), plan.long_ids)
+
+
 def _rel(res: Residual, n_u: int) -> float:
     """max(|R_u| / s_u, |R_p| / s_p) (the Newton driver's relative residual)."""
     ru, rp = np.linalg.norm(res.r[:n_u]), np.linalg.norm(res.r[n_u:])
@@ -183,7 +204,8 @@ class LargeStrain(Formulation):
     ``predict_from_memory``: each step starts from the better (by residual) of
     the ramp driver's extrapolation and that plus the extrapolation error of the
     same ramp step (same force and dt) the last time it was solved (the day
-    before).
+    before). ``assembly``: one of :data:`ASSEMBLY_METHODS` (the same matrices and
+    residuals; "reference" the slower path of before, kept as the oracle).
     """
 
     linear = False
@@ -194,7 +216,7 @@ class LargeStrain(Formulation):
                  refactor_iterations: int | None = DAY_REFACTOR_ITERATIONS,
                  per_step: bool = False,
                  predict_from_memory: bool = True, newton_rtol: float | None = None,
-                 preconditioner_precision: str = "single"):
+                 preconditioner_precision: str = "single", assembly: str = "gather"):
         if solid not in SOLIDS:
             raise ValueError(f"mechanics.solid={solid!r}; allowed: {', '.join(SOLIDS)}")
         if newton not in NEWTON_METHODS:
@@ -206,6 +228,9 @@ class LargeStrain(Formulation):
             raise ValueError(f"mechanics.preconditioner_precision={preconditioner_precision!r}; "
                              f"allowed: {', '.join(PRECISIONS)}")
         self.preconditioner_precision = preconditioner_precision
+        if assembly not in ASSEMBLY_METHODS:
+            raise ValueError(f"assembly={assembly!r}; allowed: {', '.join(ASSEMBLY_METHODS)}")
+        self.assembly = assembly
         self.system = system
         self.unit_load = unit_load
         self.solid = solid
@@ -220,9 +245,12 @@ class LargeStrain(Formulation):
         ne, nn = g.n_elements, g.n_nodes
         # numpy arrays as the kernel's ndarray arguments (Taichi passes host arrays
         # by pointer on the CPU: no to_numpy copies, 14 ms a tangent at level 1)
+        # (Ke: the full 8 x 8 blocks of the reference kernel, or the packed lower
+        # triangles of the gather path's kernel)
+        ke = (ne, 8, 8) if assembly == "reference" else (ne, lsk.KE_PACKED_SIZE)
         self._f = {name: np.zeros(shape) for name, shape in (
             ("fs", (ne, 8)), ("fp", (ne, 8)), ("mj", (ne, 4)), ("md", (ne, 4)), ("jmin", ne),
-            ("Ke", (ne, 8, 8)), ("Qe", (ne, 8, 4)), ("He", (ne, 4, 4)), ("Ge", (ne, 8, 4)),
+            ("Ke", ke), ("Qe", (ne, 8, 4)), ("He", (ne, 4, 4)), ("Ge", (ne, 8, 4)),
             ("lam", ne), ("mu", ne), ("perm", ne))}
         self._nodal = [np.zeros(nn) for _ in range(5)]
         gu, gp = system.dofs.element_dofs(g)
@@ -230,6 +258,10 @@ class LargeStrain(Formulation):
         self._gu = np.where(act[:, None], gu, -1)
         self._gp = np.where(act[:, None], gp, -1)
         self._mat_version = None
+        self._plans = None  # gather plans (made at the first gather)
+        self._nodal_n = False  # the nodal x_n of the step filled (gather path)
+        self._xe = np.zeros(system.n + 1)  # x with a trailing 0 (prescribed dofs: index -1)
+        self._Lpn = None  # (materials version, L p_n) of the step
         self._x_n = None
         self._dt = None
         self._force = None
@@ -280,6 +312,8 @@ class LargeStrain(Formulation):
     def begin_step(self, x_n, dt, force):
         self._sync_materials()
         self._x_n = np.asarray(x_n, dtype=float).copy()
+        self._nodal_n = False  # the nodal x_n and L p_n: once a step (gather path)
+        self._Lpn = None
         self._dt = float(dt)
         self._force = float(force)
         # modified: a fresh factor at each step's start; per_step=False: a refactorisation
@@ -367,15 +401,31 @@ class LargeStrain(Formulation):
             while len(self._memory) > MEMORY_STEPS:  # step cuts add substeps: bounded
                 self._memory.pop(next(iter(self._memory)))
 
+    def _to_nodes(self, x: np.ndarray, outs) -> None:
+        """The nodal (ur, uz, p) of ``x`` into ``outs`` (DofMap.scatter, in place)."""
+        xe = self._xe
+        xe[:-1] = x
+        d = self.system.dofs
+        for idx, out in zip((d.ur, d.uz, d.p), outs):
+            np.take(xe, idx, out=out)
+
     def _kernel(self, x: np.ndarray, want_tangent: bool) -> None:
         g = self.system.grid
-        ur, uz, p = self.system.dofs.scatter(x, g)
-        urn, uzn, _ = self.system.dofs.scatter(self._x_n, g)
-        for arr, v in zip(self._nodal, (ur, uz, p, urn, uzn)):
-            arr[:] = v
         f = self._f
         s = self.system
-        lsk.element_residual_tangent(
+        if self.assembly == "reference":
+            ur, uz, p = self.system.dofs.scatter(x, g)
+            urn, uzn, _ = self.system.dofs.scatter(self._x_n, g)
+            for arr, v in zip(self._nodal, (ur, uz, p, urn, uzn)):
+                arr[:] = v
+            kernel = lsr.element_residual_tangent_reference
+        else:
+            if not self._nodal_n:
+                self._to_nodes(self._x_n, (self._nodal[3], self._nodal[4], np.empty(g.n_nodes)))
+                self._nodal_n = True
+            self._to_nodes(x, self._nodal[:3])
+            kernel = lsk.element_residual_tangent
+        kernel(
             s._r, s._z, s._act, f["lam"], f["mu"], f["perm"], _LAWS[self.solid], self._dt,
             *self._nodal, int(want_tangent), f["fs"], f["fp"], f["mj"], f["md"], f["jmin"],
             f["Ke"], f["Qe"], f["He"], f["Ge"])
@@ -416,6 +466,61 @@ class LargeStrain(Formulation):
         return np.bincount(gp[ok] - self.n_u, weights=e_vals.ravel()[ok],
                            minlength=self.system.dofs.n_p)
 
+    def _gather_plans(self) -> dict:
+        """The gather plans (src, ptr) of the four CSR patterns and the two dof
+        vectors, made once per formulation (the grid and its dofs are fixed)."""
+        if self._plans is None:
+            s = self.system
+            gu, gp = self._gu.ravel(), self._gp.ravel()
+            self._plans = {
+                "K": _packed(s._sK.gather_plan()), "Q": s._sQ.gather_plan(),
+                "P": s._sP.gather_plan(),
+                "u": GatherPlan.build(gu[gu >= 0], gu >= 0, self.n_u),
+                "p": GatherPlan.build((gp - self.n_u)[gp >= 0], gp >= 0, s.dofs.n_p),
+            }
+        return self._plans
+
+    def element_stiffness(self) -> np.ndarray:
+        """(ne, 8, 8): the element stiffness blocks of the last tangent (unpacked from
+        their lower triangles on the gather path)."""
+        Ke = self._f["Ke"]
+        return Ke if Ke.ndim == 3 else Ke[:, lsk.KE_PACKED]
+
+    def _gather_residual(self):
+        """(fs, fp, mj, md) on the dofs: :meth:`_vec_u` / :meth:`_vec_p` bit for bit."""
+        pl = self._gather_plans()
+        f = self._f
+        n_p = self.system.dofs.n_p
+        out = (np.empty(self.n_u), np.empty(self.n_u), np.empty(n_p), np.empty(n_p))
+        vals = [f[k].reshape(-1) for k in ("fs", "fp", "mj", "md")]
+        pu, pp = pl["u"], pl["p"]
+        gk.gather_residual(*vals, pu.src, pu.ptr, pp.src, pp.ptr, *out)
+        for plan, v, o in zip((pu, pu, pp, pp), vals, out):
+            plan.fix_long(v, o)
+        return out
+
+    def _gather_tangent(self):
+        """(K, Q, C = H + L, G) on the fixed patterns: the bincount of the element
+        blocks (:meth:`_Scatter.build`) bit for bit; fresh data arrays each call (a
+        kept factorisation's step system keeps its own)."""
+        s = self.system
+        pl = self._gather_plans()
+        f = self._f
+        sK, sQ, sP = s._sK, s._sQ, s._sP
+        dk, dq, dc, dg = (np.empty(sK.nnz), np.empty(sQ.nnz), np.empty(sP.nnz),
+                          np.empty(sQ.nnz))
+        L = s.L
+        vk, vq, vh, vg = (f[k].reshape(-1) for k in ("Ke", "Qe", "He", "Ge"))
+        pk, pq, pp = pl["K"], pl["Q"], pl["P"]
+        gk.gather_tangent(vk, vq, vh, vg, pk.src, pk.ptr, pq.src, pq.ptr, pp.src, pp.ptr,
+                          L.data, dk, dq, dc, dg)
+        pk.fix_long(vk, dk)
+        pq.fix_long(vq, dq)
+        pq.fix_long(vg, dg)
+        pp.fix_long(vh, dc, add=L.data)
+        csr = lambda d, sc: sp.csr_matrix((d, sc.indices, sc.indptr), shape=sc.shape)  # noqa: E731
+        return csr(dk, sK), csr(dq, sQ), csr(dc, sP), csr(dg, sQ)
+
     def residual(self, x):
         c = self._cached
         self._cached = None
@@ -426,12 +531,20 @@ class LargeStrain(Formulation):
         self._kernel(x, False)
         f = self._f
         n_u = self.n_u
-        fs = self._vec_u(f["fs"])
-        fp = self._vec_u(f["fp"])
-        mj = self._vec_p(f["mj"])
-        md = self._vec_p(f["md"])
         L = self.system.L
-        Lp, Lpn = L @ x[n_u:], L @ self._x_n[n_u:]
+        if self.assembly == "reference":
+            fs = self._vec_u(f["fs"])
+            fp = self._vec_u(f["fp"])
+            mj = self._vec_p(f["mj"])
+            md = self._vec_p(f["md"])
+            Lp, Lpn = L @ x[n_u:], L @ self._x_n[n_u:]
+        else:
+            fs, fp, mj, md = self._gather_residual()
+            Lp = L @ x[n_u:]
+            version = self.system.version
+            if self._Lpn is None or self._Lpn[0] != version:
+                self._Lpn = (version, L @ self._x_n[n_u:])
+            Lpn = self._Lpn[1]
         fext = self._force * self.unit_load
         r = np.concatenate([fext - fs - fp, mj + md + Lp - Lpn])
         nrm = np.linalg.norm
@@ -446,12 +559,15 @@ class LargeStrain(Formulation):
         self._kernel(x, True)
         s = self.system
         f = self._f
-        K = s._sK.build(f["Ke"])
-        Q = s._sQ.build(f["Qe"])
-        H = s._sP.build(f["He"])
-        L = s.L
-        C = sp.csr_matrix((H.data + L.data, H.indices, H.indptr), shape=H.shape)
-        self._Gt = s._sQ.build(f["Ge"])
+        if self.assembly == "reference":
+            K = s._sK.build(f["Ke"])
+            Q = s._sQ.build(f["Qe"])
+            H = s._sP.build(f["He"])
+            L = s.L
+            C = sp.csr_matrix((H.data + L.data, H.indices, H.indptr), shape=H.shape)
+            self._Gt = s._sQ.build(f["Ge"])
+        else:
+            K, Q, C, self._Gt = self._gather_tangent()
         st = self._step_system(K, Q, C)
         self._current = st
         self.stats["tangent_s"] += time.perf_counter() - t0
