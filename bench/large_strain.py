@@ -7,7 +7,9 @@ kernels compile and the direct solver's symbolic analysis is made there) and
 ``--warm-days`` (1: day 1 compiles the cell-diffusion kernels), then times ``--days``
 further days (default 1). The baseline is the small-strain model
 (``mechanics.kinematics = "small"``: one factorisation a day) measured in the same
-process on the same level. Variants (``--variants``): ``small``, ``large-full`` (SVK,
+process on the same level; the variants of a level are built and warmed up first, then
+their timed days are taken in turn (day 1 of each, then day 2, ...), so that a change of
+the machine's load falls on all of them alike. Variants (``--variants``): ``small``, ``large-full`` (SVK,
 the symmetric part refactorised every Newton iteration), ``large-modified`` (SVK, the
 default: one factorisation kept across the ramp steps of the day, replaced once a GMRES
 solve needs more than 5 iterations; each step started from the extrapolation plus the
@@ -16,7 +18,8 @@ factorisation at each ramp step, refactorised earlier by cost), ``large-modified
 (one factorisation a day, replaced once a single solve's extra GMRES iterations cost
 more than a new one), ``large-nh`` (neo-Hookean, the default), ``large-double`` (the
 default with the preconditioner's solves in double precision instead of single:
-``mechanics.preconditioner_precision = "double"``), ``large-modified-v0``
+``mechanics.preconditioner_precision = "double"``), ``large-r7`` / ``-r9`` / ``-r12``
+(the default refactorising once a GMRES solve needs more than 7 / 9 / 12 iterations), ``large-modified-v0``
 (the default before the day-to-day predictor, the finishing Krylov tolerance and the
 day-long factor: a factorisation per ramp step).
 
@@ -60,6 +63,9 @@ VARIANTS = {
     "large-modified-day": {"mechanics.kinematics": "large", "mechanics.newton": "modified",
                            "form": {"refactor_iterations": None}},
     "large-nh": {"mechanics.kinematics": "large", "mechanics.solid": "neo-hookean"},
+    # the default with another refactorisation threshold (GMRES iterations of a solve)
+    **{f"large-r{n}": {"mechanics.kinematics": "large", "form": {"refactor_iterations": n}}
+       for n in (7, 9, 12)},
     # the default with the factor's solves in double (the Python multifrontal solve)
     "large-double": {"mechanics.kinematics": "large",
                      "mechanics.preconditioner_precision": "double"},
@@ -78,52 +84,83 @@ def _snap(sim) -> dict:
     return {**{f"solver_{k}": v for k, v in st.items()}, **{f"form_{k}": v for k, v in fs.items()}}
 
 
-def run_variant(level: int, name: str, days: int, warm_days: int = 1) -> dict:
-    from tcallus.config import Config
-    from tcallus.healing.simulation import HealingSimulation
+class _Case:
+    """One variant's simulation on one level, advanced day by day."""
 
-    opts = dict(VARIANTS[name])
-    form = opts.pop("form", {})
-    cfg = Config.default().replace({"model.level": level, **opts})
-    t0 = time.perf_counter()
-    sim = HealingSimulation(cfg)
-    for k, v in form.items():
-        setattr(sim.poro.formulation, k, v)
-    state = sim.initial_state()
-    r0 = sim.advance(state)  # day 0: compile, symbolic analysis
-    first = time.perf_counter() - t0
-    for _ in range(warm_days):  # day 1 compiles the cell-diffusion kernels (no biology on day 0)
-        sim.advance(state)
-    a = _snap(sim)
-    newton, cuts = [], 0
-    orig = sim._mechanics
+    def __init__(self, level: int, name: str, warm_days: int):
+        from tcallus.config import Config
+        from tcallus.healing.simulation import HealingSimulation
 
-    def mech(day, mats):
-        res = orig(day, mats)
-        newton.extend(res.newton_iterations)
-        return res
+        opts = dict(VARIANTS[name])
+        form = opts.pop("form", {})
+        cfg = Config.default().replace({"model.level": level, **opts})
+        self.level, self.name = level, name
+        t0 = time.perf_counter()
+        self.sim = sim = HealingSimulation(cfg)
+        for k, v in form.items():
+            setattr(sim.poro.formulation, k, v)
+        self.state = sim.initial_state()
+        self.r0 = sim.advance(self.state)  # day 0: compile, symbolic analysis
+        self.day0_s = time.perf_counter() - t0
+        for _ in range(warm_days):  # day 1 compiles the cell-diffusion kernels
+            sim.advance(self.state)
+        self.start = _snap(sim)
+        self.newton: list[int] = []
+        self.seconds: list[float] = []
+        orig = sim._mechanics
 
-    sim._mechanics = mech
-    t0 = time.perf_counter()
+        def mech(day, mats):
+            res = orig(day, mats)
+            self.newton.extend(res.newton_iterations)
+            return res
+
+        sim._mechanics = mech
+
+    def day(self) -> None:
+        t0 = time.perf_counter()
+        self.last = self.sim.advance(self.state)
+        self.seconds.append(time.perf_counter() - t0)
+
+    def row(self) -> dict:
+        days = len(self.seconds)
+        b = _snap(self.sim)
+        a = self.start
+        d = {k: (b[k] - a.get(k, 0)) / days for k in b if isinstance(b[k], (int, float))}
+        day_s = float(np.mean(self.seconds))
+        assembly = d.get("form_residual_s", 0.0) + d.get("form_tangent_s", 0.0)
+        fact = d.get("solver_setup_s", 0.0)
+        solves = d.get("solver_solve_s", 0.0)
+        krylov = d.get("form_krylov_s", 0.0)
+        return {
+            "level": self.level, "variant": self.name, "unknowns": int(self.sim.poro.system.n),
+            "day0_s": self.day0_s, "ifs_day0": float(self.r0.ifs), "ifs_last": float(self.last.ifs),
+            "day_s": day_s, "day_s_min": float(np.min(self.seconds)),
+            "newton_per_step": float(np.mean(self.newton)) if self.newton else 1.0,
+            "factorisations": d.get("solver_setups", 0.0), "solves": d.get("solver_solves", 0.0),
+            "gmres_iterations": d.get("form_krylov_iterations", 0.0),
+            "assembly_s": assembly, "factorisation_s": fact, "solve_s": solves,
+            "gmres_overhead_s": max(krylov - solves, 0.0) if krylov else 0.0,
+            "rest_s": day_s - assembly - fact - max(krylov, solves),
+        }
+
+
+def run_level(level: int, names, days: int, warm_days: int = 1) -> list[dict]:
+    """All ``names`` on one level: each built and warmed up, then their timed days
+    taken in turn (day 1 of every variant, then day 2, ...), so that a change of the
+    machine's load in the meantime falls on all of them alike."""
+    cases = [_Case(level, name, warm_days) for name in names]
     for _ in range(days):
-        r = sim.advance(state)
-    day_s = (time.perf_counter() - t0) / days
-    b = _snap(sim)
-    d = {k: (b[k] - a.get(k, 0)) / days for k in b if isinstance(b[k], (int, float))}
-    assembly = d.get("form_residual_s", 0.0) + d.get("form_tangent_s", 0.0)
-    fact = d.get("solver_setup_s", 0.0)
-    solves = d.get("solver_solve_s", 0.0)
-    krylov = d.get("form_krylov_s", 0.0)
-    return {
-        "level": level, "variant": name, "unknowns": int(sim.poro.system.n),
-        "day0_s": first, "ifs_day0": float(r0.ifs), "ifs_last": float(r.ifs),
-        "day_s": day_s, "newton_per_step": float(np.mean(newton)) if newton else 1.0,
-        "factorisations": d.get("solver_setups", 0.0), "solves": d.get("solver_solves", 0.0),
-        "gmres_iterations": d.get("form_krylov_iterations", 0.0),
-        "assembly_s": assembly, "factorisation_s": fact, "solve_s": solves,
-        "gmres_overhead_s": max(krylov - solves, 0.0) if krylov else 0.0,
-        "rest_s": day_s - assembly - fact - max(krylov, solves),
-    }
+        for c in cases:
+            c.day()
+    rows = [c.row() for c in cases]
+    for c in cases:
+        c.sim.poro.solver.close()
+    return rows
+
+
+def run_variant(level: int, name: str, days: int, warm_days: int = 1) -> dict:
+    """One variant alone (:func:`run_level` with one name)."""
+    return run_level(level, [name], days, warm_days)[0]
 
 
 def print_table(rows):
@@ -159,9 +196,9 @@ def main(argv=None):
     runtime.init("cpu", threads=args.threads)
     rows = []
     for level in args.levels:
-        for name in args.variants:
-            rows.append(run_variant(level, name, args.days, args.warm_days))
-            print(f"  level {level} {name}: {rows[-1]['day_s']:.3f} s a day", flush=True)
+        for r in run_level(level, args.variants, args.days, args.warm_days):
+            rows.append(r)
+            print(f"  level {level} {r['variant']}: {r['day_s']:.3f} s a day", flush=True)
     print()
     print_table(rows)
     if args.json:

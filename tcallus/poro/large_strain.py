@@ -597,10 +597,18 @@ class LargeStrain(Formulation):
         """The product with the exact (non-symmetric) tangent of the last
         :meth:`tangent` call: A_sym x - [0; G x_u]."""
         st, Gt, n_u = self._current, self._Gt, self.n_u
+        Q = st.Q
+        if Gt.indptr is Q.indptr and Gt.indices is Q.indices or (
+                np.array_equal(Gt.indptr, Q.indptr) and np.array_equal(Gt.indices, Q.indices)):
+            # the same pattern: one transposed product with Q + G instead of two
+            QG = sp.csr_matrix((Q.data + Gt.data, Q.indices, Q.indptr), shape=Q.shape)
+        else:  # pragma: no cover - both are built on the coupling pattern
+            QG = (Q + Gt).tocsr()
+        QGt = QG.T
 
         def apply(v):
             u, p = v[:n_u], v[n_u:]
-            return np.concatenate([st.K @ u - st.Q @ p, -(st.Q.T @ u) - st.C @ p - Gt.T @ u])
+            return np.concatenate([st.K @ u - Q @ p, -(QGt @ u) - st.C @ p])
 
         return apply
 
