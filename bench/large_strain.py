@@ -12,7 +12,7 @@ their timed days are taken in turn (day 1 of each, then day 2, ...), so that a c
 the machine's load falls on all of them alike. Variants (``--variants``): ``small``, ``large-full`` (SVK,
 the symmetric part refactorised every Newton iteration), ``large-modified`` (SVK, the
 default: one factorisation kept across the ramp steps of the day, replaced once a GMRES
-solve needs more than 5 iterations; each step started from the extrapolation plus the
+solve needs more than 7 iterations; each step started from the extrapolation plus the
 day before's extrapolation error), ``large-modified-step`` (the same with a fresh
 factorisation at each ramp step, refactorised earlier by cost), ``large-modified-day``
 (one factorisation a day, replaced once a single solve's extra GMRES iterations cost

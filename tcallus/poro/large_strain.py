@@ -35,7 +35,7 @@ so Newton keeps its quadratic rate. ``newton="full"`` refactorises the
 symmetric part every iteration; ``"modified"`` factorises at the day's first
 iteration and keeps that factorisation as the preconditioner of the later
 iterations and ramp steps (GMRES still solves the current exact tangent),
-refactorising once a GMRES solve needs more than ``refactor_iterations`` (5)
+refactorising once a GMRES solve needs more than ``refactor_iterations`` (7)
 (``per_step=True``: a fresh factorisation at each ramp step's start, the
 default before the day-to-day predictor made the steps' Newton start close
 enough for the day-long factor to pay). Each step starts from the ramp
@@ -83,10 +83,13 @@ _VERSIONS = itertools.count(1)
 FRESH_FACTOR_ITERATIONS = 3
 #: the default ``refactor_iterations``: with one factorisation kept across the ramp
 #: steps of a day (``per_step=False``, the default), the next iteration refactorises
-#: once a GMRES solve needed more than this (measured, bench/large_strain.py, L1 / L2
-#: x a small-strain day: 4: 5.26 / -, 5: 5.21 / 6.49, 6: 5.76 / -, 10: 7.28 / -, by the
-#: cost of a single solve: 6.68 / 6.25, by the summed extra cost: 5.67 / 6.62)
-DAY_REFACTOR_ITERATIONS = 5
+#: once a GMRES solve needed more than this. Measured with the double-precision solves
+#: (bench/large_strain.py, L1 / L2 x a small-strain day): 4: 5.26 / -, 5: 5.21 / 6.49,
+#: 6: 5.76 / -, 10: 7.28 / -, by the cost of a single solve: 6.68 / 6.25, by the summed
+#: extra cost: 5.67 / 6.62; with the single-precision solves (cheaper iterations, days
+#: 5-14 interleaved): 5: 3.22 / 3.23 / 3.33 (L0 / L1 / L2), 7: 3.15 / 3.10 / 3.17,
+#: 9: - / - / 3.39
+DAY_REFACTOR_ITERATIONS = 7
 #: at most this many remembered ramp steps (x and its start, 2 vectors each) for the
 #: day-to-day predictor, the least recently solved dropped first
 MEMORY_STEPS = 32
