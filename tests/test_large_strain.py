@@ -334,7 +334,7 @@ def test_day_to_day_predictor_saves_newton_iterations_not_accuracy():
         assert err < 1e-6, err  # measured 3.5e-9 (u), 1.8e-9 (p)
 
 
-@pytest.mark.parametrize("refactor_iterations,expect", [(None, "one"), (0, "every")])
+@pytest.mark.parametrize("refactor_iterations,expect", [(1000, "one"), (0, "every")])
 def test_modified_newton_keeps_one_factorisation_across_the_ramp_steps(refactor_iterations,
                                                                        expect):
     """newton = modified (default per_step=False): one factorisation for all the ramp
@@ -436,3 +436,63 @@ def test_bad_preconditioner_precision_names_the_key():
     model, _ = vl.callus_model("small")
     with pytest.raises(ValueError, match="mechanics.preconditioner_precision='half'.*single"):
         LargeStrain(model.system, model._unit_load, preconditioner_precision="half")
+
+
+def _stimuli_generic(fo, x):
+    """The large-strain stimuli by the generic 3 x 3 forms (einsum, eigh, det, inv and
+    the Cauchy stress of tcallus.poro.hyperelastic): the reference of the closed forms
+    of LargeStrain.stimuli."""
+    from tcallus.poro.hyperelastic import green_lagrange
+    from tcallus.poro.stimuli import octahedral_shear_strain
+
+    m = fo.system.materials
+    act = fo.system.grid.active.ravel()
+    F, p, gP = fo.centroid_kinematics(x)
+    if fo.stimulus_strain == "green-lagrange":
+        Em = green_lagrange(F)
+    else:
+        C = np.einsum("...kI,...kJ->...IJ", F, F)
+        w, V = np.linalg.eigh(C)
+        Em = np.einsum("...ik,...k,...jk->...ij", V, 0.5 * np.log(w), V)
+    Em[~act] = 0.0
+    e = np.sort(np.linalg.eigvalsh(Em), axis=1)[:, ::-1]
+    J = np.linalg.det(F)
+    gx = np.einsum("eJi,eJ->ei", np.linalg.inv(F[:, :2, :2]), gP)
+    q = m.perm[:, None] * gx
+    darcy = np.where(act, np.hypot(q[:, 0], q[:, 1]) * 1e3, 0.0)
+    phi = 1.0 - (1.0 - m.porosity) / np.where(act, J, 1.0)
+    sig = fo.cauchy_stress(x)
+    return {"eps_rr": Em[:, 0, 0], "eps_zz": Em[:, 1, 1], "eps_tt": Em[:, 2, 2],
+            "eps_rz": Em[:, 0, 1], "eps_1": e[:, 0], "eps_2": e[:, 1], "eps_3": e[:, 2],
+            "eps_vol": np.trace(Em, axis1=1, axis2=2),
+            "octahedral_shear_strain": octahedral_shear_strain(*e.T),
+            "darcy_flux_um_s": darcy,
+            "interstitial_velocity_um_s": np.where(act, darcy / phi, 0.0),
+            "pore_pressure_mpa": p,
+            "hydrostatic_stress_mpa": np.where(act, np.trace(sig, axis1=1, axis2=2) / 3, 0.0)}
+
+
+@pytest.mark.parametrize("solid", hy.SOLIDS)
+@pytest.mark.parametrize("strain", ["green-lagrange", "logarithmic"])
+def test_closed_form_stimuli_are_the_generic_ones(solid, strain):
+    """LargeStrain.stimuli's closed forms for the axisymmetric F against the generic
+    3 x 3 tensor algebra, at the 500 N state (gap strains ~0.2) and at a tiny load
+    (strains ~1e-7: the logarithm's interpolation near equal eigenvalues)."""
+    model, _ = vl.callus_model("large", solid=solid)
+    fo = model.formulation
+    fo.stimulus_strain = strain
+    act = model.grid.active.ravel()
+    lam, mu = model.system.materials.lame()
+    # F = I + H carries H to 1e-16 absolute in both forms: a stress floor of ~eps x
+    # the cortex's modulus (2e4 MPa), 5.7e-13 MPa measured at the tiny load
+    stress_floor = 16 * np.finfo(float).eps * np.max((lam + 2 * mu)[act])
+    for load in (500.0, 500.0 * 1e-6):
+        x = model.run(*ramp_history(load, 0.5, 4)).x
+        new, ref = fo.stimuli(x), _stimuli_generic(fo, x)
+        assert set(ref) <= set(new)
+        for k, r in ref.items():
+            scale = max(np.abs(r[act]).max(), 1e-300)
+            # strains: both carry F's round-off, eps absolute (1.9e-16 measured)
+            floor = stress_floor if k == "hydrostatic_stress_mpa" else \
+                8 * np.finfo(float).eps if k.startswith(("eps_", "octa")) else 0.0
+            assert np.abs(new[k] - r).max() <= 1e-9 * scale + floor, (k, load)

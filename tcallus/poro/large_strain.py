@@ -61,7 +61,7 @@ from . import large_strain_kernels as lsk
 from . import large_strain_reference as lsr
 from .assembly import GatherPlan, PoroSystem
 from .formulation import Formulation, Residual
-from .hyperelastic import SOLIDS, green_lagrange, cauchy
+from .hyperelastic import SOLIDS, cauchy
 
 log = logging.getLogger(__name__)
 
@@ -713,30 +713,58 @@ class LargeStrain(Formulation):
         m = self.system.materials
         act = self.system.grid.active.ravel()
         F, p, gP = self.centroid_kinematics(x)
+        # closed forms of the axisymmetric F (five components): numpy's stacked 3 x 3
+        # einsum / det / inv / eigvalsh took ~190 ms a day at L2, these ~10 ms (the
+        # generic forms are the tests' reference)
+        fa, fb, fc, fd, ft = F[:, 0, 0], F[:, 0, 1], F[:, 1, 0], F[:, 1, 1], F[:, 2, 2]
+        j2 = fa * fd - fb * fc
+        J = j2 * ft
+        C00, C01, C11, C22 = fa * fa + fc * fc, fa * fb + fc * fd, fb * fb + fd * fd, ft * ft
+        half = 0.5 * (C00 - C11)
+        rad = np.sqrt(half * half + C01 * C01)  # the rz block's eigenvalues: mean +- rad
+        mean = 0.5 * (C00 + C11)
         if self.stimulus_strain == "green-lagrange":
-            Em = green_lagrange(F)
-        else:
-            C = np.einsum("...kI,...kJ->...IJ", F, F)
-            w, V = np.linalg.eigh(C)
-            Em = np.einsum("...ik,...k,...jk->...ij", V, 0.5 * np.log(w), V)
-        Em[~act] = 0.0
-        e = np.sort(np.linalg.eigvalsh(Em), axis=1)[:, ::-1]
+            err, ezz, erz, ett = 0.5 * (C00 - 1.0), 0.5 * (C11 - 1.0), 0.5 * C01, 0.5 * (C22 - 1.0)
+            e_hi, e_lo = 0.5 * (mean + rad - 1.0), 0.5 * (mean - rad - 1.0)
+        else:  # ln(C)/2: on the rz block alpha I + beta C (interpolation at the eigenvalues)
+            lo = np.where(act, mean - rad, 1.0)
+            e_lo = 0.5 * np.log(lo)
+            xr = 2.0 * rad / lo  # lambda_hi / lambda_lo - 1 >= 0
+            small = xr < 1e-8
+            ratio = np.where(small, 1.0 - 0.5 * xr, np.log1p(xr) / np.where(small, 1.0, xr))
+            beta = 0.5 * ratio / lo  # (f(hi) - f(lo)) / (hi - lo), f = ln / 2
+            e_hi = e_lo + beta * 2.0 * rad
+            alpha = e_lo - beta * lo
+            err, ezz, erz = alpha + beta * C00, alpha + beta * C11, beta * C01
+            ett = 0.5 * np.log(np.where(act, C22, 1.0))
+        err, ezz, erz, ett, e_hi, e_lo = (np.where(act, v, 0.0) for v in
+                                           (err, ezz, erz, ett, e_hi, e_lo))
+        e = np.sort(np.stack([e_hi, e_lo, ett], axis=1), axis=1)[:, ::-1]
         e1, e2, e3 = e.T
         gamma = octahedral_shear_strain(e1, e2, e3)
-        J = np.linalg.det(F)
-        Fi2 = np.linalg.inv(F[:, :2, :2])
-        gx = np.einsum("eJi,eJ->ei", Fi2, gP)  # grad_x p = F^-T Grad p
-        q = (m.perm[:, None] * gx)
-        darcy = np.where(act, np.hypot(q[:, 0], q[:, 1]) * 1e3, 0.0)
+        # grad_x p = F^-T Grad p (the rz block; void elements F = I)
+        gR, gZ = gP[:, 0], gP[:, 1]
+        gx0 = (fd * gR - fc * gZ) / j2
+        gx1 = (fa * gZ - fb * gR) / j2
+        darcy = np.where(act, np.hypot(m.perm * gx0, m.perm * gx1) * 1e3, 0.0)
         phi = 1.0 - (1.0 - m.porosity) / np.where(act, J, 1.0)
         inter = np.zeros_like(darcy)
         inter[act] = darcy[act] / phi[act]
-        sig = self.cauchy_stress(x)
-        hyd = np.where(act, np.trace(sig, axis1=1, axis2=2) / 3.0, 0.0)
+        # hydrostatic total Cauchy stress: tr(F S F^T) / (3 J) - p, tr(F S F^T) = S : C
+        lam, mu = m.lame()
+        lam, mu = np.where(act, lam, 0.0), np.where(act, mu, 0.0)
+        trC = C00 + C11 + C22
+        if self.solid == "svk":
+            Eg = (0.5 * (C00 - 1.0), 0.5 * (C11 - 1.0), 0.5 * C01, 0.5 * (C22 - 1.0))
+            trE = Eg[0] + Eg[1] + Eg[3]
+            E_C = Eg[0] * C00 + Eg[1] * C11 + 2.0 * Eg[2] * C01 + Eg[3] * C22
+            SC = lam * trE * trC + 2.0 * mu * E_C
+        else:
+            SC = mu * (trC - 3.0) + 3.0 * lam * np.log(np.where(act, J, 1.0))
+        hyd = np.where(act, SC / (3.0 * np.where(act, J, 1.0)) - p, 0.0)
         return {
-            "eps_rr": Em[:, 0, 0], "eps_zz": Em[:, 1, 1], "eps_tt": Em[:, 2, 2],
-            "eps_rz": Em[:, 0, 1],
-            "eps_1": e1, "eps_2": e2, "eps_3": e3, "eps_vol": np.trace(Em, axis1=1, axis2=2),
+            "eps_rr": err, "eps_zz": ezz, "eps_tt": ett, "eps_rz": erz,
+            "eps_1": e1, "eps_2": e2, "eps_3": e3, "eps_vol": err + ezz + ett,
             "octahedral_shear_strain": gamma,
             "darcy_flux_um_s": darcy,
             "interstitial_velocity_um_s": inter,
