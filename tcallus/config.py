@@ -919,7 +919,8 @@ class MechanicsConfig(_Section):
         "strain (the factor is computed in double either way): single (the default: the "
         "factor rounded to float32, half the memory traffic of a solve, which is bound by "
         "it; relative error ~1e-7, so GMRES converges as with double; a GMRES solve that "
-        "fails is repeated in double) or double.", choices=("single", "double"))
+        "fails is repeated in double; on the CPU backend, a GPU backend solves in double) "
+        "or double.", choices=("single", "double"))
     max_step_cuts: int = param(4, "In large strain, a ramp step whose Newton iterations "
                                "diverge or invert an element (J <= 0) is halved up to this "
                                "many times, then the day fails naming the element.",

@@ -31,7 +31,10 @@ the only non-symmetric term. The symmetric part (G dropped) is handed to the
 linear solver (a symmetric LDL^T, its symbolic analysis reused: the pattern
 is the small-strain one), and the exact Newton system is solved by GMRES
 right-preconditioned with that factorisation (:func:`preconditioned_gmres`),
-so Newton keeps its quadratic rate. ``newton="full"`` refactorises the
+so Newton keeps its quadratic rate. The factorisation's solves inside GMRES run in
+single precision by default (``preconditioner_precision``: the factor rounded to
+float32 and applied by compiled kernels, :mod:`tcallus.linsolve.direct.substitution`;
+GMRES itself stays in double, on the exact tangent). ``newton="full"`` refactorises the
 symmetric part every iteration; ``"modified"`` factorises at the day's first
 iteration and keeps that factorisation as the preconditioner of the later
 iterations and ramp steps (GMRES still solves the current exact tangent),
@@ -209,6 +212,9 @@ class LargeStrain(Formulation):
     same ramp step (same force and dt) the last time it was solved (the day
     before). ``assembly``: one of :data:`ASSEMBLY_METHODS` (the same matrices and
     residuals; "reference" the slower path of before, kept as the oracle).
+    ``preconditioner_precision``: ``"single"`` (default) or ``"double"``, the
+    precision of the factorisation's solves inside GMRES (a failed GMRES solve in
+    single is repeated in double, counted in ``stats["single_fallbacks"]``).
     """
 
     linear = False

@@ -242,7 +242,9 @@ class DirectSolver(LinearSolver):
         if self._mf is not None and single:
             from ...runtime import current_arch
 
-            if current_arch() in (None, "cpu", "x64", "arm64"):
+            # on a GPU backend the serial substitution loops and the host-to-device
+            # copy of the factor per call would cost more than they save
+            if current_arch() in (None, "cpu"):
                 return self._single_solve(rhs)
         return self._apply(rhs)
 
@@ -251,6 +253,8 @@ class DirectSolver(LinearSolver):
 
         sym = self._symbolic
         if self._subst is None or self._subst.symbolic is not sym:
+            # one task: on the 2-vCPU machine 2 and 8 tasks ran no faster (19.4 ms at L2
+            # with 1, 2 and 8; the substitution is bound by memory traffic)
             self._subst = Substitution(sym, n_tasks=1)
             self._single_of = None
         if self._single_of is not self._mf:  # a new factorisation: round it once
