@@ -1,15 +1,17 @@
 """Taichi kernels of the multifrontal forward and backward substitution.
 
 The Python solve of :class:`~tcallus.linsolve.direct.multifrontal.MultifrontalFactor`
-makes two BLAS calls and a gather/scatter per front (1701 fronts at L2): about
-half of its time is call overhead, not arithmetic. These kernels run the same
-substitution in compiled loops over the factor buffer, front after front,
-reading the factor in its stored precision (float64, or the float32 copy that
-preconditions the large-strain GMRES) and computing in float64.
+makes two BLAS calls and a gather/scatter per front (1701 fronts at L2), so
+much of its time is call overhead. These kernels run the same substitution in
+compiled loops, front after front, on the factor rounded to float32 that
+preconditions the large-strain GMRES, with the sums in float64.
 
-Layout (that of the factor buffer): per front f at ``fac_off[f]`` its packed
-lower own x own triangle, column by column (LAPACK's packed 'L'), then its
-bnd x own block in Fortran order; ``y`` is in elimination order, where front
+Layouts (both at the factor buffer's offsets ``fac_off[f]``): ``buf``, the
+factor's own, for the backward substitution: per front its packed lower own x
+own triangle column by column (LAPACK's packed 'L'), then its bnd x own block in
+Fortran order; ``fwd`` (:func:`row_layout`), for the forward substitution: the
+triangle row by row, then the bnd x own block in C order. So every inner loop is
+a dot product over contiguous entries. ``y`` is in elimination order, where front
 f's own unknowns are ``y[own_start[f] : own_start[f] + own_size[f]]`` and its
 boundary unknowns ``bnd_pos[bnd_ptr[f] : bnd_ptr[f + 1]]``.
 
