@@ -1,4 +1,8 @@
-"""Each example runs at coarse resolution and returns its result."""
+"""Each example runs at coarse resolution and returns its result; each test pins numbers.
+
+The pinned values come from the examples' own runs at ``COARSE`` (1 mm elements, 2 days,
+small strain) on main 7558555; they are round-off stable to far better than the rel=1e-6
+used here, so a change of the model's answer (not of its round-off) fails them."""
 import importlib.util
 from pathlib import Path
 
@@ -22,6 +26,9 @@ def test_paper_scenarios(tmp_path):
     rows = {r["scenario"]: r for r in res["scenarios"]}
     assert set(rows) == {"soft_tissue", "instant"}
     assert rows["soft_tissue"]["ifs_initial"] == pytest.approx(rows["instant"]["ifs_initial"])
+    # day 0 is the same mechanics for every origin (granulation tissue everywhere)
+    assert rows["soft_tissue"]["ifs_initial"] == pytest.approx(0.1802896017, rel=1e-6)
+    assert all(r["days_run"] == 2 and r["day_ifs_below_0.01"] is None for r in rows.values())
     assert (tmp_path / "reproduce.json").exists() and (tmp_path / "fig6_tissue_maps.png").exists()
 
 
@@ -29,19 +36,30 @@ def test_gap_size_study(tmp_path):
     res = load("gap_size_study").main(tmp_path, gaps=(4.0, 10.0), overrides=COARSE)
     # each case is its own geometry: different initial IFS, both in a plausible range
     a, b = res[4.0]["ifs_initial"], res[10.0]["ifs_initial"]
-    assert 0.01 < a < 1 and 0.01 < b < 1 and abs(a - b) > 1e-3
+    assert a == pytest.approx(0.1085017603, rel=1e-6)
+    assert b == pytest.approx(0.1802896017, rel=1e-6)
+    # the 4 mm gap heals faster: its IFS is below 0.01 after two days, the 10 mm gap's not
+    assert res[4.0]["ifs_final"] == pytest.approx(0.009397369567, rel=1e-6)
+    assert res[10.0]["ifs_final"] == pytest.approx(0.1009754569, rel=1e-6)
 
 
 def test_load_study(tmp_path):
     res = load("load_study").main(tmp_path, loads=(250.0, 500.0), overrides=COARSE)
     # linear model, same materials on day 0: IFS doubles with the load
     assert res[500.0]["ifs_initial"] == pytest.approx(2 * res[250.0]["ifs_initial"], rel=1e-8)
+    assert res[250.0]["ifs_initial"] == pytest.approx(0.09014480087, rel=1e-6)
+    # after day 0 the tissue differs with the load: the lower load heals faster
+    assert res[250.0]["ifs_final"] == pytest.approx(0.003468343512, rel=1e-6)
+    assert res[500.0]["ifs_final"] == pytest.approx(0.1009754569, rel=1e-6)
 
 
 def test_read_run_folder(tmp_path):
     load("load_study").main(tmp_path, loads=(500.0,), overrides=COARSE)
     arr, path = load("read_run_folder").main(tmp_path / "load_500N", day=1)
-    assert path.exists() and arr.ndim == 2 and np.nanmax(arr) > 0
+    assert path.exists() and arr.shape == (24, 30)
+    # the saved field is float32: pinned to its precision
+    assert float(np.nanmax(arr)) == pytest.approx(0.41202276945114136, rel=1e-5)
+    assert float(np.nanmean(arr)) == pytest.approx(0.04451194405555725, rel=1e-5)
 
 
 def test_reproduce_skips_finished_scenario_folders_on_a_rerun(tmp_path):
