@@ -190,6 +190,72 @@ def test_lineage_tissue_fractions_follow_the_cells_in_the_loop():
     assert st.arrays["osteoblasts"][R].sum() > 0
 
 
+def test_lineage_migration_stays_within_n_max_where_differentiated_cells_crowd():
+    """MSCs migrate into free space only: m + sum n_L <= n_max everywhere, every substep
+    (the case that broke it before: dense differentiated cells next to the origin, where
+    plain diffusion carried MSCs on top of them to ~1.9 n_max); no reaction, so the
+    cell number changes only by the origin's inflow (balance to round-off)."""
+    from tcallus.healing.reaction_diffusion import LineageSolver
+
+    cfg = coarse(**{"model.origin": "soft_tissue"})
+    gm = callus(cfg)
+    src = gm.origin_masks["soft_tissue"]
+    dom = gm.cell_domain & ~src
+    rng = np.random.default_rng(5)
+    crowd = np.where(dom, 0.6 + 0.4 * rng.random(src.shape), 0.0)  # 0.6..1.0 n_max
+    lin0 = [crowd * 0.5, crowd * 0.3, crowd * 0.2]
+    m0 = np.where(dom, (1.0 - crowd) * rng.random(src.shape), 0.0)
+    target = np.zeros(src.shape, dtype=np.int32)
+    for lp in ("fused", "parallel"):
+        s = LineageSolver(gm.grid, gm.cell_domain, src, loop=lp)
+        m, lin = m0, lin0
+        for day in range(6):
+            before = s.total(m, lin)
+            m, lin = s.step(m, lin, target, 1.0, D=0.5, rates=[0.0] * 10)
+            N = m + sum(lin)
+            assert N[gm.cell_domain].max() <= 1.0 + 1e-12, (lp, day, N.max())
+            assert m.min() >= 0.0
+            b = s.last_balance
+            assert s.total(m, lin) - before == pytest.approx(b["pinned"] + b["origin_flux"],
+                                                              rel=1e-11, abs=1e-12)
+        # the immobile cells did not move
+        for x, y in zip(lin, lin0):
+            np.testing.assert_array_equal(x, y)
+        assert m[dom].max() > 0.01  # MSCs did migrate into the remaining room
+
+
+def test_lineage_migration_without_differentiated_cells_is_the_diffusion_model():
+    """With no differentiated cells (F = 0) and no reaction, the MSCs spread exactly as the
+    diffusion cell model's cells (bit for bit: the volume-exclusion terms are 0)."""
+    from tcallus.healing.reaction_diffusion import LineageSolver
+
+    cfg = coarse(**{"model.origin": "all", "cells.model": "diffusion"})
+    gm = callus(cfg)
+    diffusion = make_cell_model(cfg, gm)
+    a = diffusion.initial_arrays()
+    src = gm.origin_masks["all"]
+    s = LineageSolver(gm.grid, gm.cell_domain, src)
+    zero = np.zeros(src.shape)
+    m, lin = a["cells"].copy(), [zero, zero, zero]
+    for _ in range(3):
+        a.update(diffusion.step(a, 1.0))
+        m, lin = s.step(m, lin, np.zeros(src.shape, dtype=np.int32), 1.0,
+                        D=cfg.diffusion_coefficient(), rates=[0.0] * 10)
+    np.testing.assert_array_equal(m, a["cells"])
+
+
+def test_lineage_total_density_within_n_max_in_the_healing_loop():
+    """The reported overshoot (1.115 n_max, soft tissue, day 20, next to the origin): in
+    the loop with the default rates the total stays <= n_max on every day."""
+    sim = HealingSimulation(coarse(**{"cells.model": "lineages", "model.origin": "soft_tissue"}))
+    st = sim.initial_state()
+    for _ in range(12):
+        sim.advance(st)
+        N = st.arrays["msc"] + sum(st.arrays[k] for k in ("fibroblasts", "chondrocytes",
+                                                           "osteoblasts"))
+        assert N.max() <= 1.0 + 1e-12
+
+
 # -- config and preflight ------------------------------------------------------------------
 def test_config_errors_name_the_key_and_range():
     with pytest.raises(ConfigError, match=r"cells\.proliferation\.death_rate = -1: must be in"

@@ -10,11 +10,14 @@ Proliferation (:class:`ProliferationSolver`), per element of the cell domain::
     dc/dt = D_c lap(c) - d c + p n/n_max                   (growth factor)
     s(c)  = s_0 + s_1 c / (K + c)
 
-Lineages (:class:`LineageSolver`): MSCs ``m`` diffuse; fibroblasts,
+Lineages (:class:`LineageSolver`): MSCs ``m`` migrate; fibroblasts,
 chondrocytes and osteoblasts ``n_L`` do not; all share the density limit
-``N = m + sum n_L <= n_max``::
+``N = m + sum n_L <= n_max``. MSCs migrate only into free space (the mean-field
+limit of a random walk with volume exclusion, Simpson et al. 2009, where the
+immobile differentiated cells ``F = sum n_L`` are obstacles)::
 
-    dm/dt   = D lap(m) + s_m m (1 - N/n_max) - k_m m - delta m
+    dm/dt   = D div[(1 - F/n_max) grad m + (m/n_max) grad F]
+              + s_m m (1 - N/n_max) - k_m m - delta m
     dn_L/dt = s_L n_L (1 - N/n_max) - (k_L + k_x [target is another lineage]) n_L
               + delta m [L = target lineage]
 
@@ -36,11 +39,18 @@ splitting (Lie: diffusion, then reaction over the same substep):
   the result equals the diffusion model's bit for bit (tested). The growth
   factor is sub-cycled within each cell substep when its own bound (its
   diffusion, and ``d dt <= reaction_step``) is tighter.
-* lineages: forward Euler of the reaction (positivity needs ``dt (k + delta)
-  <= 1``; the substep bound below gives ``<= reaction_step``), so that the
-  divisions, deaths and differentiations of each substep are explicit sums:
-  the kernel accumulates them, with the inflow from the origin, for the cell
-  number balance (tested to round-off).
+* lineages: the migration flux across a face between elements a and b is
+  ``D g_ab [m_a (1 - N_b/n_max) - m_b (1 - N_a/n_max)]`` (hops into free room only),
+  ``= D g_ab [(m_a - m_b) - (m_a F_b - m_b F_a)/n_max]`` with ``F`` the differentiated
+  cells at the substep's start: antisymmetric (cells are conserved), the diffusion
+  model's update bit for bit where ``F = 0``, and, under the diffusion bound
+  ``dt D sum g <= 1``, it keeps ``0 <= m`` and ``N <= n_max`` (inflow into b is at most
+  ``(1 - N_b/n_max)`` times a convex weight of the neighbours' ``m <= n_max``).
+  Forward Euler of the reaction (positivity needs ``dt (k + delta) <= 1``; the
+  substep bound below gives ``<= reaction_step``; the logistic division keeps
+  ``N <= n_max`` for ``dt s <= 1``), so that the divisions, deaths and
+  differentiations of each substep are explicit sums: the kernel accumulates them,
+  with the inflow from the origin, for the cell number balance (tested to round-off).
 
 Substep bound: ``dt_sub <= min(stable_dt(D), reaction_step / rate_max)``,
 ``rate_max`` the largest per-cell rate (proliferation: ``max s + k``; lineages:
@@ -210,23 +220,48 @@ def _lin_pin(ma: ti.template(), f: ti.template(), src: ti.template(), vol: ti.te
 
 
 @ti.func
-def _lin_flux(ma: ti.template(), g: ti.template(), src: ti.template(), vol: ti.template(),
-              tot: ti.template(), alpha: ti.f64, nz: ti.i32, e: ti.i32):
-    """Inflow by diffusion from origin elements into element e over the substep."""
+def _lin_occupied(f: ti.template(), occ: ti.template(), inv_nmax: ti.f64, nz: ti.i32,
+                  e: ti.i32):
+    """Differentiated cells of element e in the unit of n_max, into the halo array occ."""
+    m = nz + 2
+    k = (e // nz + 1) * m + e % nz + 1
+    occ[k] = (f[0, e] + f[1, e] + f[2, e]) * inv_nmax
+
+
+@ti.func
+def _hop(a: ti.template(), occ: ti.template(), k: ti.i32, n: ti.i32) -> ti.f64:
+    """Net MSC hops from neighbour n into k per unit face weight (volume exclusion)."""
+    return (a[n] - a[k]) - (a[n] * occ[k] - a[k] * occ[n])
+
+
+@ti.func
+def _lin_flux(ma: ti.template(), g: ti.template(), src: ti.template(), occ: ti.template(),
+              vol: ti.template(), tot: ti.template(), alpha: ti.f64, nz: ti.i32, e: ti.i32):
+    """Inflow by migration from origin elements into element e over the substep."""
     m = nz + 2
     k = (e // nz + 1) * m + e % nz + 1
     if src[k] == 0:
-        c = ma[k]
         acc = 0.0
         if src[k - m] != 0:
-            acc += g[0, e] * (ma[k - m] - c)
+            acc += g[0, e] * _hop(ma, occ, k, k - m)
         if src[k + m] != 0:
-            acc += g[1, e] * (ma[k + m] - c)
+            acc += g[1, e] * _hop(ma, occ, k, k + m)
         if src[k - 1] != 0:
-            acc += g[2, e] * (ma[k - 1] - c)
+            acc += g[2, e] * _hop(ma, occ, k, k - 1)
         if src[k + 1] != 0:
-            acc += g[3, e] * (ma[k + 1] - c)
+            acc += g[3, e] * _hop(ma, occ, k, k + 1)
         tot[1] += vol[e] * alpha * acc
+
+
+@ti.func
+def _lin_migrate(a: ti.template(), b: ti.template(), g: ti.template(), occ: ti.template(),
+                 alpha: ti.f64, nz: ti.i32, i: ti.i32, j: ti.i32):
+    """One explicit migration substep of element (i, j), a -> b (volume exclusion)."""
+    m = nz + 2
+    k = (i + 1) * m + j + 1
+    e = i * nz + j
+    b[k] = a[k] + alpha * (g[0, e] * _hop(a, occ, k, k - m) + g[1, e] * _hop(a, occ, k, k + m)
+                           + g[2, e] * _hop(a, occ, k, k - 1) + g[3, e] * _hop(a, occ, k, k + 1))
 
 
 @ti.func
@@ -279,11 +314,13 @@ def _lin_fused(ma: ti.types.ndarray(dtype=ti.f64, ndim=1),
                rates: ti.types.ndarray(dtype=ti.f64, ndim=1),
                vol: ti.types.ndarray(dtype=ti.f64, ndim=1),
                tot: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               occ: ti.types.ndarray(dtype=ti.f64, ndim=1),
                alpha: ti.f64, dt: ti.f64, n_max: ti.f64, n_sub: ti.i32, nr: ti.i32,
                nz: ti.i32):
     """``n_sub`` lineage substeps, serial; then the origin topped up once more.
 
-    tot: [pinned inflow, diffusive inflow from the origin, divisions, deaths] (mm^3 x density).
+    tot: [pinned inflow, migration inflow from the origin, divisions, deaths]
+    (mm^3 x density); occ: halo scratch of the differentiated cells (unit n_max).
     """
     ti.loop_config(serialize=True)
     for s in range(n_sub + 1):
@@ -291,10 +328,12 @@ def _lin_fused(ma: ti.types.ndarray(dtype=ti.f64, ndim=1),
             _lin_pin(ma, f, src, vol, tot, n_max, nz, e)
         if s < n_sub:
             for e in range(nr * nz):
-                _lin_flux(ma, g, src, vol, tot, alpha, nz, e)
+                _lin_occupied(f, occ, 1.0 / n_max, nz, e)
+            for e in range(nr * nz):
+                _lin_flux(ma, g, src, occ, vol, tot, alpha, nz, e)
             for i in range(nr):
                 for j in range(nz):
-                    _update(ma, mb, g, alpha, nz, i, j)
+                    _lin_migrate(ma, mb, g, occ, alpha, nz, i, j)
             for e in range(nr * nz):
                 _lin_react(ma, mb, f, target, react, rates, vol, tot, n_max, dt, nz, e)
 
@@ -311,14 +350,33 @@ def _lin_pin_parallel(ma: ti.types.ndarray(dtype=ti.f64, ndim=1),
 
 
 @ti.kernel
+def _lin_occupied_parallel(f: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                           occ: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                           n_max: ti.f64, nr: ti.i32, nz: ti.i32):
+    for e in range(nr * nz):
+        _lin_occupied(f, occ, 1.0 / n_max, nz, e)
+
+
+@ti.kernel
 def _lin_flux_parallel(ma: ti.types.ndarray(dtype=ti.f64, ndim=1),
                        g: ti.types.ndarray(dtype=ti.f64, ndim=2),
                        src: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                       occ: ti.types.ndarray(dtype=ti.f64, ndim=1),
                        vol: ti.types.ndarray(dtype=ti.f64, ndim=1),
                        tot: ti.types.ndarray(dtype=ti.f64, ndim=1),
                        alpha: ti.f64, nr: ti.i32, nz: ti.i32):
     for e in range(nr * nz):
-        _lin_flux(ma, g, src, vol, tot, alpha, nz, e)
+        _lin_flux(ma, g, src, occ, vol, tot, alpha, nz, e)
+
+
+@ti.kernel
+def _lin_migrate_parallel(ma: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                          mb: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                          g: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                          occ: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                          alpha: ti.f64, nr: ti.i32, nz: ti.i32):
+    for e in range(nr * nz):
+        _lin_migrate(ma, mb, g, occ, alpha, nz, e // nz, e % nz)
 
 
 @ti.kernel
@@ -505,6 +563,8 @@ class LineageSolver(_Base):
         self._f = ti.ndarray(ti.f64, (3, ne))
         self._ma = ti.ndarray(ti.f64, (self.halo_size,))
         self._mb = ti.ndarray(ti.f64, (self.halo_size,))
+        self._occ = ti.ndarray(ti.f64, (self.halo_size,))  # halo stays 0: no cells there
+        self._occ.from_numpy(np.zeros(self.halo_size))
         self.last_balance = {}
         self.set_masks(domain, source)
 
@@ -557,14 +617,16 @@ class LineageSolver(_Base):
         nr, nz = self.grid.nr, self.grid.nz
         if self.loop == "fused":
             _lin_fused(self._ma, self._mb, self._f, self._g, self._src, self._target, self._react,
-                       self._rates, self._vol, self._tot, alpha, dt_sub, self.n_max, n_sub, nr, nz)
+                       self._rates, self._vol, self._tot, self._occ, alpha, dt_sub, self.n_max,
+                       n_sub, nr, nz)
         else:
             for _ in range(n_sub):
                 _lin_pin_parallel(self._ma, self._f, self._src, self._vol, self._tot, self.n_max,
                                   nr, nz)
-                _lin_flux_parallel(self._ma, self._g, self._src, self._vol, self._tot, alpha,
-                                   nr, nz)
-                _substep_parallel(self._ma, self._mb, self._g, alpha, nr, nz)
+                _lin_occupied_parallel(self._f, self._occ, self.n_max, nr, nz)
+                _lin_flux_parallel(self._ma, self._g, self._src, self._occ, self._vol, self._tot,
+                                   alpha, nr, nz)
+                _lin_migrate_parallel(self._ma, self._mb, self._g, self._occ, alpha, nr, nz)
                 _lin_react_parallel(self._ma, self._mb, self._f, self._target, self._react,
                                     self._rates, self._vol, self._tot, self.n_max, dt_sub, nr, nz)
             _lin_pin_parallel(self._ma, self._f, self._src, self._vol, self._tot, self.n_max,
