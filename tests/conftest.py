@@ -19,15 +19,25 @@ def taichi_runtime():
     yield
 
 
+#: The test tiers (README "Development"): the default tier runs on every ``pytest``;
+#: ``slow`` (the second tier: subprocess CLIs, SIGKILL/signal resumes, worker deaths,
+#: the 20-case fuzz, 1 vs 2 threads) runs with ``--runslow`` and in CI; ``study`` (long
+#: studies such as the 300-case fuzz) runs only with ``--runstudy``.
+TIERS = {"slow": "--runslow", "study": "--runstudy"}
+
+
 def pytest_addoption(parser):
     parser.addoption("--runslow", action="store_true", default=False,
-                     help="also run the slow studies (marked 'slow')")
+                     help="also run the second tier (tests marked 'slow'; CI runs it)")
+    parser.addoption("--runstudy", action="store_true", default=False,
+                     help="also run the long studies (tests marked 'study'; not in CI)")
 
 
 def pytest_collection_modifyitems(config, items):
-    if config.getoption("--runslow"):
-        return
-    skip = pytest.mark.skip(reason="slow study: run with --runslow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    for marker, flag in TIERS.items():
+        if config.getoption(flag):
+            continue
+        skip = pytest.mark.skip(reason=f"{marker} tier: run with {flag}")
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)

@@ -219,11 +219,12 @@ def _fuzz(n):
     return case
 
 
+@pytest.mark.slow
 def test_fuzzed_configurations_end_cleanly(tmp_path_factory):
     _fuzz(20)(tmp_path_factory)
 
 
-@pytest.mark.slow
+@pytest.mark.study
 def test_fuzzed_configurations_end_cleanly_300(tmp_path_factory):
     _fuzz(300)(tmp_path_factory)
 
