@@ -7,10 +7,11 @@ s) for a deformed state x (gap strains ~ 20 %), starts a large-strain step from
 x_n = 0.7 x and times, in the same process, interleaved, ``LargeStrain.residual(x)``
 and ``LargeStrain.tangent(x)`` of the two assembly paths:
 
-* ``reference``: the element kernel before the speed-up
-  (:mod:`tcallus.poro.large_strain_reference`: Gauss-point sums straight into the
-  global element arrays) and the ``np.bincount`` scatter
-  (:class:`~tcallus.poro.assembly._Scatter`);
+* ``reference``: the test oracle ``tests/oracles/large_strain_reference.py``
+  (imported via ``sys.path`` from ``tests/oracles``: it is not part of the package):
+  the element kernel before the speed-up (Gauss-point sums straight into the global
+  element arrays) with its own helpers, ``np.bincount`` for the vectors and scipy's
+  COO -> CSR for the matrices;
 * ``gather`` (the default): the kernel with register accumulation and static index
   loops, then the deterministic gather kernels (:mod:`tcallus.poro.gather_kernels`)
   into the fixed CSR patterns and dof vectors.
@@ -40,8 +41,9 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 _ROOT = Path(__file__).resolve().parent.parent
-if str(_ROOT) not in sys.path:
-    sys.path.insert(0, str(_ROOT))
+for _p in (_ROOT, _ROOT / "tests" / "oracles"):  # the package, and the oracle of the tests
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 import numpy as np  # noqa: E402
 
@@ -67,20 +69,41 @@ def deformed_state(level: int):
     return system, unit, x
 
 
+class _Reference:
+    """The oracle with the interface timed here: residual(x), tangent(x)."""
+
+    def __init__(self, system, unit, x_n):
+        self.args = (system, unit)
+        self.x_n = x_n
+
+    def residual(self, x):
+        from large_strain_reference import reference_step
+
+        return reference_step(*self.args, x, self.x_n, DT, FORCE, want_tangent=False)
+
+    def tangent(self, x):
+        from large_strain_reference import reference_step
+
+        return reference_step(*self.args, x, self.x_n, DT, FORCE)
+
+
 def run_level(level: int, repeat: int) -> dict:
     from tcallus.poro.large_strain import LargeStrain
 
     system, unit, x = deformed_state(level)
     forms, first, out = {}, {}, {}
     for name in PATHS:
-        fo = LargeStrain(system, unit, assembly=name)
-        fo.begin_step(0.7 * x, DT, FORCE)
+        if name == "reference":
+            fo = _Reference(system, unit, 0.7 * x)
+        else:
+            fo = LargeStrain(system, unit)
+            fo.begin_step(0.7 * x, DT, FORCE)
         t0 = time.perf_counter()
         res = fo.residual(x)
         st = fo.tangent(x)
         first[name] = time.perf_counter() - t0
         forms[name] = fo
-        out[name] = (res.r, {b: getattr(st, b).data for b in "KQC"})
+        out[name] = (res.r, {b: getattr(st, b) for b in "KQC"})
     times = {(name, what): [] for name in PATHS for what in ("residual", "tangent")}
     for _ in range(repeat):  # interleaved: both paths see the same machine load
         for name in PATHS:
@@ -89,7 +112,7 @@ def run_level(level: int, repeat: int) -> dict:
                 t0 = time.perf_counter()
                 getattr(fo, what)(x)
                 times[name, what].append(time.perf_counter() - t0)
-    rel = lambda a, b: float(np.abs(a - b).max() / max(np.abs(a).max(), 1e-300))  # noqa: E731
+    rel = lambda a, b: float(abs(a - b).max() / max(abs(a).max(), 1e-300))  # noqa: E731
     ref, new = out["reference"], out["gather"]
     row = {"level": level, "unknowns": int(system.n), "elements": int(system.grid.n_elements),
            "active": int(system.grid.active.sum()), "repeat": repeat,

@@ -1,7 +1,7 @@
 """The large-strain assembly by gather (tcallus.poro.gather_kernels): bitwise the
 bincount scatter of the same element arrays (tcallus.poro.assembly._Scatter), run to
-run identical, and within round-off of the reference path of before (the element
-kernel of tcallus.poro.large_strain_reference with the bincount)."""
+run identical, and within round-off of the oracle (tests/oracles/large_strain_reference:
+an independent element kernel and assembly, the mechanics checked)."""
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -13,6 +13,8 @@ from tcallus.poro.dofs import BoundaryConditions, traction_load_vector
 from tcallus.poro.large_strain import LargeStrain
 from tcallus.poro.ramp import ramp_history
 from tcallus.verify import large_strain as vl
+
+from oracles.large_strain_reference import assemble_vector, element_dofs, reference_step
 
 DT, FORCE = 0.125, 500.0
 
@@ -49,9 +51,9 @@ def platen():
     return s, traction_load_vector(g, bc, s.dofs, 1.0), x
 
 
-def _form(case, solid, assembly="gather"):
+def _form(case, solid):
     s, unit, x = case
-    fo = LargeStrain(s, unit, solid=solid, assembly=assembly)
+    fo = LargeStrain(s, unit, solid=solid)
     fo.begin_step(0.7 * x, DT, FORCE)  # J - J_n and the Darcy term both active
     return fo, x
 
@@ -86,8 +88,10 @@ def test_gather_is_the_bincount_bit_for_bit(case, solid, request):
         assert all(p.long_slots.size == 0 for p in fo._gather_plans().values())
     res = fo.residual(x)
     f, n_u = fo._f, fo.n_u
-    fs, fp = fo._vec_u(f["fs"]), fo._vec_u(f["fp"])
-    mj, md = fo._vec_p(f["mj"]), fo._vec_p(f["md"])
+    gu, gp = element_dofs(fo.system)
+    n_p = fo.n - n_u
+    fs, fp = assemble_vector(gu, f["fs"], n_u), assemble_vector(gu, f["fp"], n_u)
+    mj, md = assemble_vector(gp, f["mj"], n_p), assemble_vector(gp, f["md"], n_p)
     L = fo.system.L
     Lp, Lpn = L @ x[n_u:], L @ fo._x_n[n_u:]
     fext = FORCE * fo.unit_load
@@ -111,27 +115,27 @@ def test_gather_is_deterministic(callus):
     assert np.array_equal(fo.residual(x).r, fo.residual(x).r)
 
 
+@pytest.mark.parametrize("case", ["callus", "platen"])
 @pytest.mark.parametrize("solid", hy.SOLIDS)
-def test_gather_path_is_the_reference_path_to_round_off(callus, solid):
-    """The element kernel sums the same terms in the same order as the reference
-    kernel; only the compiler's fused multiply-adds differ (fast math): the residual
-    within 1e-14 of its block scale, the matrices within 1e-14 of their largest entry."""
-    new, x = _form(callus, solid)
-    ref, _ = _form(callus, solid, "reference")
-    rn, rr = new.residual(x), ref.residual(x)
+def test_gather_path_is_the_oracle_to_round_off(case, solid, request):
+    """The production kernel and gather against the oracle's own kernel, shape
+    functions, J - 1, Lame parameters and assembly: the residual within round-off of
+    its block scale (measured: u 3e-13, the 20 GPa cortex's stresses cancelling to the
+    small load, p 1e-16), the matrices within 1e-14 of their largest entry (measured
+    5e-16)."""
+    new, x = _form(request.getfixturevalue(case), solid)
+    s, unit, _ = request.getfixturevalue(case)
+    ref = reference_step(s, unit, x, 0.7 * x, DT, FORCE, solid)
+    rn = new.residual(x)
     n_u = new.n_u
-    assert rn.scale_u == pytest.approx(rr.scale_u, rel=1e-14)
-    assert rn.scale_p == pytest.approx(rr.scale_p, rel=1e-14)
-    assert np.abs(rn.r[:n_u] - rr.r[:n_u]).max() <= 1e-14 * rr.scale_u
-    assert np.abs(rn.r[n_u:] - rr.r[n_u:]).max() <= 1e-14 * rr.scale_p
-    a, b = new.tangent(x), ref.tangent(x)
+    assert rn.scale_u == pytest.approx(ref.scale_u, rel=1e-13)
+    assert rn.scale_p == pytest.approx(ref.scale_p, rel=1e-13)
+    assert np.abs(rn.r[:n_u] - ref.r[:n_u]).max() <= 2e-12 * ref.scale_u
+    assert np.abs(rn.r[n_u:] - ref.r[n_u:]).max() <= 1e-14 * ref.scale_p
+    a = new.tangent(x)
     for name, A in _blocks(new, a).items():
-        B = _blocks(ref, b)[name]
-        assert np.array_equal(A.indices, B.indices) and np.array_equal(A.indptr, B.indptr)
-        assert np.abs(A.data - B.data).max() <= 1e-14 * np.abs(B.data).max(), name
-
-
-def test_unknown_assembly_is_an_error(callus):
-    s, unit, _ = callus
-    with pytest.raises(ValueError, match="assembly='bincount'; allowed: gather, reference"):
-        LargeStrain(s, unit, assembly="bincount")
+        B = getattr(ref, name)
+        assert abs(A - B).max() <= 1e-14 * np.abs(B.data).max(), name
+    act = s.grid.active.ravel()
+    assert np.abs(new.element_stiffness() - ref.element["Ke"])[act].max() \
+        <= 1e-14 * np.abs(ref.element["Ke"]).max()

@@ -12,6 +12,8 @@ Modules:
   configuration section (``solver_from_config``), ``SOLVERS``;
 * ``auto``: :class:`AutoSolver`, ``direct`` while its factor fits in memory,
   ``mg-gmres`` beyond;
+* ``krylov/``: GMRES / FGMRES, CG and MINRES on callables (numpy), and the
+  fused Taichi GMRES of ``mg-gmres``;
 * ``direct/``: ``solver`` (:class:`DirectSolver`), ``multifrontal`` (signed
   Cholesky on the nested-dissection tree), ``mf_team`` (its worker processes),
   ``_lapack`` (BLAS / LAPACK without the GIL), ``ordering`` (geometric nested

@@ -23,9 +23,10 @@ Modules:
   diagonal;
 * ``formulation``: the formulation seam (residual and tangent of a step);
 * ``small_strain``: the linear small-strain formulation;
-* ``large_strain``, ``large_strain_kernels``, ``hyperelastic``: the
+* ``large_strain/``, ``large_strain_kernels``, ``hyperelastic``: the
   total-Lagrangian large-strain formulation (``[mechanics] kinematics =
-  "large"``), its Taichi residual/tangent kernel and the solid laws;
+  "large"``: ``formulation``, ``newton_policy``, ``predictor``, ``stimuli``), its
+  Taichi residual/tangent kernel and the solid laws;
 * ``ramp``: load histories and the Newton driver of each backward-Euler step;
 * ``stimuli``: per-element strains, fluid velocity and stresses.
 """
