@@ -211,6 +211,34 @@ def test_parallel_form_matches_fused(coarse):
     assert rel_diff(xs[1], xs[0], system.dofs.n_u) <= 1e-8
 
 
+def test_fused_kernel_gmres_is_the_numpy_krylov_gmres(coarse):
+    """The device-side GMRES (krylov.taichi_gmres in gmres_fused) and the numpy
+    krylov.gmres with the same options on the same operator and preconditioner: the
+    same iterations, the same x to round-off."""
+    from tcallus.linsolve import krylov
+    from tcallus.linsolve.multigrid import kernels as kern
+
+    case, system = coarse
+    solver = MultigridGMRES()
+    model, _ = ramp(case, solver, steps=1)
+    m, n, n_u = solver.restart, solver.n, solver.n_u
+    b = np.random.default_rng(0).standard_normal(n)
+    w2 = solver._w2
+    tol = 1e-6 * np.sqrt(b[:n_u] @ b[:n_u] + w2 * b[n_u:] @ b[n_u:])
+    solver._put(m + 2, np.zeros(n))
+    solver._put(m + 3, b)
+    its, beta, _ = kern.gmres_fused(*solver.store.core, solver.V, solver.Hs, tol, 200,
+                                    solver.reorth, w2)
+    x_fused = solver._get(m + 2)
+    weights = np.concatenate([np.ones(n_u), np.full(n - n_u, np.sqrt(w2))])
+    res = krylov.gmres(solver.matvec, b, apply_M=solver.precondition, weights=weights,
+                       x0=np.zeros(n), rtol=0.0, atol=tol, restart=m, max_iterations=200,
+                       orthogonalisation="cgs", passes=solver.reorth, flexible=False,
+                       inner_margin=0.5)
+    assert int(its) == res.iterations and beta <= tol
+    assert np.abs(res.x - x_fused).max() <= 1e-9 * np.abs(x_fused).max()
+
+
 def test_no_convergence_raises(coarse):
     case, system = coarse
     solver = MultigridGMRES(maxit=2)

@@ -40,7 +40,9 @@ products, smoother bounds, coarse inverses) is set up once per step system
 (version, dt), i.e. once per day, and reused for all ramp steps. The V-cycles, matrix
 products and the Arnoldi process run as Taichi kernels
 (:mod:`tcallus.linsolve.multigrid.kernels`): on the CPU one fused kernel launch per
-GMRES solve, on GPU backends one parallel kernel per pass.
+GMRES solve (the device-side GMRES of :mod:`tcallus.linsolve.krylov.taichi_gmres`), on
+GPU backends the numpy GMRES of :mod:`tcallus.linsolve.krylov` with the products and
+V-cycles one parallel kernel per pass.
 
 Convergence is block-wise: |r_u| <= rtol s_u and |r_p| <= rtol s_p with s the
 size of the terms that balance in each block equation (the p-equation terms
@@ -71,10 +73,10 @@ import logging
 import time
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import taichi as ti
 
+from .. import krylov
 from ..base import LinearSolver, SolverError
 from . import kernels as kern
 from .hierarchy import Hierarchy, p_node_maps, prolongations, u_node_maps
@@ -387,63 +389,20 @@ class MultigridGMRES(LinearSolver):
         self.store.vcycle_levels(ul0, ul1, self.u_cycle, False)
         kern.k_prec_u_out(iv, W, self.V)
 
-    def _gmres_py(self, tol: float, maxit: int, w2: float) -> tuple[int, float, float]:
-        """The GMRES of ``gmres_fused``, driven from Python with one parallel
-        kernel per pass (GPU backends)."""
-        iv, fv = self.store.core[:2]
-        V, m, n = self.V, self.restart, self.n
-        total, beta0 = 0, -1.0
-        hbuf = ti.ndarray(ti.f64, m + 1)
-        while True:
-            beta = float(kern.k_residual(iv, fv, V, 0, w2))
-            beta0 = beta if beta0 < 0 else beta0
-            if beta <= tol or total >= maxit or not np.isfinite(beta):
-                return total, beta, beta0
-            kern.k_scale_row(V, n, 0, 1.0 / beta)
-            g = np.zeros(m + 1)
-            g[0] = beta
-            cs, sn = np.zeros(m), np.zeros(m)
-            Rm = np.zeros((m, m))
-            k = 0
-            for j in range(m):
-                self._prec_row(j)
-                kern.k_matvec(iv, fv, V, m + 1, j + 1)
-                h = np.zeros(j + 2)
-                n_u = self.n_u
-                before = float(kern.k_dot_rows(V, n, n_u, w2, j + 1, j + 1))
-                for p in range(2):
-                    hv = np.array([kern.k_dot_rows(V, n, n_u, w2, i, j + 1)
-                                   for i in range(j + 1)])
-                    h[:j + 1] += hv
-                    hbuf.from_numpy(np.concatenate([hv, np.zeros(m + 1 - hv.size)]))
-                    kern.k_update_row(V, n, hbuf, j)
-                    nrm2 = float(kern.k_dot_rows(V, n, n_u, w2, j + 1, j + 1))
-                    again = self.reorth == 2 or (self.reorth == 0 and nrm2 < 0.5 * before)
-                    if p == 0 and not again:
-                        break
-                nrm = float(np.sqrt(nrm2))
-                if nrm > 0:
-                    kern.k_scale_row(V, n, j + 1, 1.0 / nrm)
-                h[j + 1] = nrm
-                for i in range(j):
-                    t = cs[i] * h[i] + sn[i] * h[i + 1]
-                    h[i + 1] = -sn[i] * h[i] + cs[i] * h[i + 1]
-                    h[i] = t
-                den = float(np.hypot(h[j], h[j + 1]))
-                cs[j], sn[j] = (h[j] / den, h[j + 1] / den) if den > 0 else (1.0, 0.0)
-                Rm[:j + 1, j] = h[:j + 1]
-                Rm[j, j] = den
-                g[j + 1] = -sn[j] * g[j]
-                g[j] = cs[j] * g[j]
-                total += 1
-                k = j + 1
-                if abs(g[j + 1]) <= 0.5 * tol or total >= maxit or nrm == 0.0:
-                    break
-            y = sla.solve_triangular(Rm[:k, :k], g[:k])
-            hbuf.from_numpy(np.concatenate([y, np.zeros(m + 1 - k)]))
-            kern.k_combine_rows(V, n, hbuf, k)
-            self._prec_row(k)
-            kern.k_axpy_rows(V, n, 1.0, m + 1, m + 2)
+    def _gmres_numpy(self, tol: float, maxit: int, w2: float) -> int:
+        """The GMRES of ``gmres_fused`` (:func:`tcallus.linsolve.krylov.gmres`, the same
+        algorithm: classical Gram-Schmidt with ``reorth``, M applied to the combined
+        basis) on numpy vectors, the products by one parallel kernel per pass (GPU
+        backends): x (row m + 2 of V) updated; returns the iterations."""
+        m, n_u = self.restart, self.n_u
+        weights = np.concatenate([np.ones(n_u), np.full(self.n - n_u, np.sqrt(w2))])
+        res = krylov.gmres(self.matvec, self._get(m + 3), apply_M=self.precondition,
+                           weights=weights, x0=self._get(m + 2), rtol=0.0, atol=tol,
+                           restart=m, max_iterations=maxit, orthogonalisation="cgs",
+                           passes=self.reorth, flexible=False, inner_margin=0.5,
+                           raise_on_failure=False, name="mg-gmres")
+        self._put(m + 2, res.x)
+        return res.iterations
 
     # solve -----------------------------------------------------------------
     def _initial_guess(self, rhs, x0):
@@ -526,7 +485,7 @@ class MultigridGMRES(LinearSolver):
                                        self.maxit - total, self.reorth, w2)
                 its = int(res[0])
             else:
-                its = self._gmres_py(tol, self.maxit - total, w2)[0]
+                its = self._gmres_numpy(tol, self.maxit - total, w2)
             total += its
         self._w2 = w2
         x = self._get(m + 2)

@@ -1,4 +1,5 @@
-"""Taichi kernels of the geometric multigrid and the preconditioned GMRES.
+"""Taichi kernels of the geometric multigrid and the preconditioned GMRES (the fused
+solve: :mod:`tcallus.linsolve.krylov.taichi_gmres` on these products).
 
 Storage (built by :class:`tcallus.linsolve.multigrid.gmres.MGStore`), a few ndarrays
 (a launch costs ~15 us per ndarray argument on this project's CPUs):
@@ -40,14 +41,17 @@ Two execution forms share the ``ti.func`` passes:
   ``gmres_fused`` runs a whole solve (restarts, Givens rotations, true
   residual checks) in one launch;
 * the ``k_*`` kernels run one pass per top-level loop, so every pass is a
-  parallel loop, and the level loop and GMRES are driven from Python: the
-  form for GPU backends (tested on the CPU backend against the fused form).
+  parallel loop, the level loop driven from Python and GMRES by the numpy
+  :func:`tcallus.linsolve.krylov.gmres`: the form for GPU backends (tested on the
+  CPU backend against the fused form).
 
 No ``from __future__ import annotations`` here: Taichi needs evaluated
 annotations.
 """
 
 import taichi as ti
+
+from ..krylov.taichi_gmres import dot_rows, fused_gmres
 
 F1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 F2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -342,7 +346,7 @@ def _residual(iv: T, fv: T, V: T, dst, w2):
     db = dst * n
     for i in range(n):
         V[db + i] = V[bb + i] - V[db + i]
-    return ti.sqrt(_dot_rows(V, n, iv[0], w2, dst, dst))
+    return ti.sqrt(dot_rows(V, n, iv[0], w2, dst, dst))
 
 
 @ti.func
@@ -388,63 +392,6 @@ def _scales(iv: T, fv: T, V: T, xr, br):
                       ti.sqrt(c1) + ti.sqrt(c2) + ti.sqrt(c3)])
 
 
-@ti.func
-def _dot_rows(V: T, n, n_u, w2, a, b):
-    """Weighted inner product of rows a, b of V: u part + w2 * p part."""
-    su = 0.0
-    sp = 0.0
-    ab = a * n
-    bb = b * n
-    for i in range(n_u):
-        su += V[ab + i] * V[bb + i]
-    for i in range(n_u, n):
-        sp += V[ab + i] * V[bb + i]
-    return su + w2 * sp
-
-
-@ti.func
-def _gs_pass(V: T, Hs: T, n, n_u, w2, j):
-    """One classical Gram-Schmidt pass of V[j+1] against V[0..j], coefficients
-    added into H[:, j] (scratch: column m + 3 of Hs)."""
-    hc = Hs.shape[1] - 2
-    for k in range(j + 1):
-        s = _dot_rows(V, n, n_u, w2, k, j + 1)
-        Hs[k, hc] = s
-        Hs[k, j] += s
-    wb = (j + 1) * n
-    for k in range(j + 1):
-        a = Hs[k, hc]
-        kb = k * n
-        for i in range(n):
-            V[wb + i] -= a * V[kb + i]
-
-
-@ti.func
-def _orthogonalise(V: T, Hs: T, n, n_u, w2, j, passes):
-    """Gram-Schmidt of V[j+1] against V[0..j]: ``passes`` 1 or 2 classical
-    passes, 0 = a second pass only when the first cancelled more than
-    1 - 1/sqrt(2) of the norm (Daniel et al. 1976); normalises V[j+1], fills
-    H[:, j]; returns the norm."""
-    for k in range(j + 2):
-        Hs[k, j] = 0.0
-    before = 0.0
-    if passes == 0:
-        before = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
-    _gs_pass(V, Hs, n, n_u, w2, j)
-    nrm2 = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
-    if passes == 2 or (passes == 0 and nrm2 < 0.5 * before):
-        _gs_pass(V, Hs, n, n_u, w2, j)
-        nrm2 = _dot_rows(V, n, n_u, w2, j + 1, j + 1)
-    nrm = ti.sqrt(nrm2)
-    Hs[j + 1, j] = nrm
-    if nrm > 0.0:
-        inv = 1.0 / nrm
-        wb = (j + 1) * n
-        for i in range(n):
-            V[wb + i] *= inv
-    return nrm
-
-
 # ------------------------------------------------------------ fused (CPU)
 @ti.kernel
 def vcycle_fused(iv: I1, fv: F1, gv: G1, W: F1, l0: ti.i32, l1: ti.i32, pre: ti.i32,
@@ -462,94 +409,33 @@ def prec_fused(iv: I1, fv: F1, gv: G1, W: F1, V: F1, j: ti.i32):
         _prec(iv, fv, gv, W, V, j)
 
 
+@ti.func
+def _residual_op(iv: T, fv: T, gv: T, W: T, V: T, w2):
+    return _residual(iv, fv, V, 0, w2)
+
+
+@ti.func
+def _matvec_op(iv: T, fv: T, gv: T, W: T, V: T, src, dst):
+    _matvec(iv, fv, V, src, dst)
+
+
+_gmres = fused_gmres(_matvec_op, _prec, _residual_op)
+
+
 @ti.kernel
 def gmres_fused(iv: I1, fv: F1, gv: G1, W: F1, V: F1, Hs: F2, tol: ti.f64, maxit: ti.i32,
                 passes: ti.i32, w2: ti.f64) -> V3:
     """Restarted right-preconditioned GMRES for A x = b from x (rows m + 2,
-    m + 3 of V; x is updated in place) in the inner product u.v + w2 p.q.
-    Stops when |b - A x| <= tol (true residual, checked at every restart) or
-    after ``maxit`` iterations. Returns (iterations, final residual, initial
-    residual), weighted norms."""
-    total = 0
-    beta = 0.0
-    beta0 = -1.0
+    m + 3 of V; x is updated in place) in the inner product u.v + w2 p.q
+    (:func:`tcallus.linsolve.krylov.taichi_gmres.fused_gmres` on the step matrix and
+    the block preconditioner). Stops when |b - A x| <= tol (true residual, checked at
+    every restart) or after ``maxit`` iterations. Returns (iterations, final residual,
+    initial residual), weighted norms."""
+    out = V3(0.0, 0.0, 0.0)
     ti.loop_config(serialize=True)
     for _ in range(1):
-        m = iv[15]
-        n = iv[1]
-        cs = m
-        sn = m + 1
-        gc = m + 2
-        yc = m + 4
-        while True:
-            beta = _residual(iv, fv, V, 0, w2)
-            if beta0 < 0.0:
-                beta0 = beta
-            if beta <= tol or total >= maxit or not (beta == beta):  # converged / out / NaN
-                break
-            inv = 1.0 / beta
-            for i in range(n):
-                V[i] *= inv
-            for i in range(m + 1):
-                Hs[i, gc] = 0.0
-            Hs[0, gc] = beta
-            j = 0
-            k = 0
-            final = 0
-            while True:  # Arnoldi steps, then (final = 1) the solution update
-                src = j
-                if final != 0:  # V[k] = sum_t y_t v_t
-                    kb = k * n
-                    for i in range(n):
-                        V[kb + i] = 0.0
-                    for t in range(k):
-                        y = Hs[t, yc]
-                        tb = t * n
-                        for i in range(n):
-                            V[kb + i] += y * V[tb + i]
-                    src = k
-                _prec(iv, fv, gv, W, V, src)
-                if final != 0:
-                    xb = (m + 2) * n
-                    zb = (m + 1) * n
-                    for i in range(n):
-                        V[xb + i] += V[zb + i]
-                    break
-                _matvec(iv, fv, V, m + 1, j + 1)
-                nrm = _orthogonalise(V, Hs, n, iv[0], w2, j, passes)
-                for i in range(j):  # previous rotations on column j
-                    a = Hs[i, cs] * Hs[i, j] + Hs[i, sn] * Hs[i + 1, j]
-                    Hs[i + 1, j] = -Hs[i, sn] * Hs[i, j] + Hs[i, cs] * Hs[i + 1, j]
-                    Hs[i, j] = a
-                den = ti.sqrt(Hs[j, j] * Hs[j, j] + Hs[j + 1, j] * Hs[j + 1, j])
-                c = 1.0
-                sv = 0.0
-                if den > 0.0:
-                    c = Hs[j, j] / den
-                    sv = Hs[j + 1, j] / den
-                Hs[j, cs] = c
-                Hs[j, sn] = sv
-                Hs[j, j] = den
-                Hs[j + 1, j] = 0.0
-                Hs[j + 1, gc] = -sv * Hs[j, gc]
-                Hs[j, gc] = c * Hs[j, gc]
-                total += 1
-                k = j + 1
-                if (ti.abs(Hs[j + 1, gc]) <= 0.5 * tol or total >= maxit or nrm == 0.0
-                        or k == m):
-                    for t in range(k):  # back substitution: R y = g
-                        i = k - 1 - t
-                        s = Hs[i, gc]
-                        for q in range(i + 1, k):
-                            s -= Hs[i, q] * Hs[q, yc]
-                        y = 0.0
-                        if Hs[i, i] != 0.0:
-                            y = s / Hs[i, i]
-                        Hs[i, yc] = y
-                    final = 1
-                else:
-                    j += 1
-    return V3(ti.cast(total, ti.f64), beta, beta0)
+        out = _gmres(iv, fv, gv, W, V, Hs, iv[0], tol, maxit, passes, w2)
+    return out
 
 
 # ------------------------------------------------ one pass per kernel (GPU)
@@ -599,51 +485,8 @@ def k_matvec(iv: I1, fv: F1, V: F1, src: ti.i32, dst: ti.i32):
 
 
 @ti.kernel
-def k_residual(iv: I1, fv: F1, V: F1, dst: ti.i32, w2: ti.f64) -> ti.f64:
-    return _residual(iv, fv, V, dst, w2)
-
-
-@ti.kernel
 def k_scales(iv: I1, fv: F1, V: F1, xr: ti.i32, br: ti.i32) -> ti.types.vector(4, ti.f64):
     return _scales(iv, fv, V, xr, br)
-
-
-@ti.kernel
-def k_dot_rows(V: F1, n: ti.i32, n_u: ti.i32, w2: ti.f64, a: ti.i32, b: ti.i32) -> ti.f64:
-    return _dot_rows(V, n, n_u, w2, a, b)
-
-
-@ti.kernel
-def k_update_row(V: F1, n: ti.i32, h: F1, j: ti.i32):
-    """V[j+1] -= sum_k<=j h[k] V[k]."""
-    for i in range(n):
-        s = 0.0
-        for k in range(j + 1):
-            s += h[k] * V[k * n + i]
-        V[(j + 1) * n + i] -= s
-
-
-@ti.kernel
-def k_combine_rows(V: F1, n: ti.i32, y: F1, k: ti.i32):
-    """V[k] = sum_{t<k} y[t] V[t]."""
-    for i in range(n):
-        s = 0.0
-        for t in range(k):
-            s += y[t] * V[t * n + i]
-        V[k * n + i] = s
-
-
-@ti.kernel
-def k_axpy_rows(V: F1, n: ti.i32, a: ti.f64, src: ti.i32, dst: ti.i32):
-    """V[dst] += a V[src]."""
-    for i in range(n):
-        V[dst * n + i] += a * V[src * n + i]
-
-
-@ti.kernel
-def k_scale_row(V: F1, n: ti.i32, j: ti.i32, a: ti.f64):
-    for i in range(n):
-        V[j * n + i] *= a
 
 
 # ------------------------------------------------------- vector transfers
