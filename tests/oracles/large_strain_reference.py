@@ -76,6 +76,16 @@ def _ln1p(x: ti.f64) -> ti.f64:
     return v
 
 
+@ti.func
+def _b_column(dR, dZ, Nv, R: ti.f64, a: ti.i32, c: ti.i32):
+    """Column (node a, component c) of the displacement-gradient operator: the entries
+    (H_rr, H_rz, H_zr, H_zz, u_r/R) that u_c = N_a gives."""
+    col = ti.Vector([0.0, 0.0, dR[a], dZ[a], 0.0])
+    if c == 0:
+        col = ti.Vector([dR[a], dZ[a], 0.0, 0.0, Nv[a] / R])
+    return col
+
+
 @ti.kernel
 def element_residual_tangent_reference(
     r_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
@@ -264,19 +274,11 @@ def element_residual_tangent_reference(
                             dKg[a, h] = s
                     for a in range(4):
                         for c in range(2):
-                            Ba = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
-                            if c == 0:
-                                Ba = ti.Vector([dR[a], dZ[a], 0.0, 0.0, Nv[a] / R])
-                            else:
-                                Ba = ti.Vector([0.0, 0.0, dR[a], dZ[a], 0.0])
+                            Ba = _b_column(dR, dZ, Nv, R, a, c)
                             ABa = A @ Ba  # A[g, :] . B[:, ac]
                             for b in range(4):
                                 for d in range(2):
-                                    Bb = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0])
-                                    if d == 0:
-                                        Bb = ti.Vector([dR[b], dZ[b], 0.0, 0.0, Nv[b] / R])
-                                    else:
-                                        Bb = ti.Vector([0.0, 0.0, dR[b], dZ[b], 0.0])
+                                    Bb = _b_column(dR, dZ, Nv, R, b, d)
                                     Ke[e, 2 * b + d, 2 * a + c] += w * Bb.dot(ABa)
                             bj = Ba.dot(jv)
                             for b in range(4):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import SolverError
-from .result import KrylovResult, Operator, not_converged
+from .result import KrylovResult, Operator, not_converged, start
 
 
 def cg(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
@@ -17,11 +17,7 @@ def cg(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
     (p^T A p <= 0: A not positive definite) or r^T M r < 0 (M not positive definite)
     raises :class:`SolverError`; so does non-convergence unless
     ``raise_on_failure=False``."""
-    n = b.size
-    max_iterations = 10 * n if max_iterations is None else int(max_iterations)
-    apply_M = apply_M if apply_M is not None else (lambda v: v)
-    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
-    r = b - apply_A(x) if x0 is not None else b.astype(float)
+    x, r, apply_M, max_iterations = start(apply_A, b, apply_M, x0, max_iterations, 10)
     target = max(rtol * float(np.linalg.norm(b)), atol)
     rn = float(np.linalg.norm(r))
     out = KrylovResult(x, 0, [rn], True)

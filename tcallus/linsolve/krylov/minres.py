@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import SolverError
-from .result import KrylovResult, Operator, not_converged
+from .result import KrylovResult, Operator, not_converged, start
 
 
 def minres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
@@ -21,11 +21,7 @@ def minres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
     2-norm). ``max_iterations`` defaults to 5 n. An indefinite or non-finite M
     (r^T M r < 0) raises :class:`SolverError`; so does non-convergence unless
     ``raise_on_failure=False``."""
-    n = b.size
-    max_iterations = 5 * n if max_iterations is None else int(max_iterations)
-    apply_M = apply_M if apply_M is not None else (lambda v: v)
-    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
-    r1 = b - apply_A(x) if x0 is not None else b.astype(float)
+    x, r1, apply_M, max_iterations = start(apply_A, b, apply_M, x0, max_iterations, 5)
     y = apply_M(r1)
 
     def lanczos_norm(r, my) -> float:
@@ -44,8 +40,8 @@ def minres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
     dbar = epsilon = 0.0
     phibar = beta1
     cs, sn = -1.0, 0.0
-    w = np.zeros(n)
-    w2 = np.zeros(n)
+    w = np.zeros(b.size)
+    w2 = np.zeros(b.size)
     r2 = r1
     tiny = np.finfo(float).eps
     for k in range(1, max_iterations + 1):
