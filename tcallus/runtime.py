@@ -1,7 +1,26 @@
-"""Taichi runtime initialisation: the only place that calls ``ti.init``.
+"""Taichi runtime initialisation (the only place that calls ``ti.init``) and the
+process's compute settings.
 
 Entry points (CLI, examples, test fixtures, benchmarks) call :func:`init` once;
 library code never does. Kernels use f64 throughout.
+
+Three settings, one meaning each (the ``[runtime]``, ``[solver]`` and
+``[output]`` config keys; a command-line flag overrides its key for one
+invocation without being recorded in the run's config.toml):
+
+=========================== =========================== ===========================
+CPU threads of Taichi       ``runtime.threads``         ``--threads N`` (:func:`init`)
+direct solver's processes   ``solver.processes``        ``--processes N``
+background writer           ``output.background``       ``--no-background-writer``
+=========================== =========================== ===========================
+
+The flags reach the library through :func:`set_overrides` (processes,
+background); :func:`solver_processes` and :func:`background_writer` resolve
+flag, then key, then the automatic default (0 processes = all cores of the
+process from :attr:`~tcallus.linsolve.direct.solver.DirectSolver.TEAM_MIN_UNKNOWNS`
+unknowns, else one; a background writer only with more than one core).
+Taichi is imported when :func:`init` runs, so importing this module (the
+configuration does, for its ``[runtime]`` section) stays cheap.
 """
 from __future__ import annotations
 
@@ -9,14 +28,18 @@ import contextlib
 import io
 import logging
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
-import taichi as ti
+from .config.registry import register_section
+from .config.schema import Section, param
 
 log = logging.getLogger(__name__)
 
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "opengl", "gpu")
 _state: dict = {"arch": None, "threads": None, "actual": None}
+#: the command line's --processes / --no-background-writer (None: not given)
+_overrides: dict = {"processes": None, "background": None}
 
 
 def default_cache_dir() -> str:
@@ -39,6 +62,8 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     Taichi is reset (fields made earlier become invalid, so only entry points
     should do that).
     """
+    import taichi as ti
+
     if arch not in ARCHS:
         raise ValueError(f"arch={arch!r} is not supported; allowed: {', '.join(ARCHS)}")
     if threads is not None and threads < 1:
@@ -105,13 +130,63 @@ def requested_threads() -> int | None:
     return int(t) if t else None
 
 
-def cpu_threads() -> int:
-    """CPU threads the solvers may use: the ``threads`` given to :func:`init`,
-    else the cores available to this process."""
-    t = _state["threads"]
-    if t:
-        return int(t)
+def available_cores() -> int:
+    """The CPU cores available to this process (its affinity mask)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - non-Linux
         return max(1, os.cpu_count() or 1)
+
+
+def cpu_threads() -> int:
+    """CPU threads of the Taichi kernels: the ``threads`` given to :func:`init`,
+    else the cores available to this process."""
+    t = _state["threads"]
+    if t:
+        return int(t)
+    return available_cores()
+
+
+def set_overrides(processes: int | None = None, background: bool | None = None) -> None:
+    """The command line's ``--processes`` and ``--no-background-writer`` (None:
+    not given, the config key decides) for the rest of this process."""
+    if processes is not None and int(processes) < 0:
+        raise ValueError(f"processes={processes} must be >= 0 (0 = automatic)")
+    _overrides.update(processes=None if processes is None else int(processes),
+                      background=background)
+
+
+def solver_processes(configured: int = 0) -> int | None:
+    """Processes of the direct solver's elimination tree: the ``--processes``
+    flag, else ``configured`` (``solver.processes``); None (0 in both) = the
+    solver's automatic choice."""
+    n = _overrides["processes"]
+    n = configured if n is None else n
+    return int(n) if n else None
+
+
+def background_writer(configured: bool = True) -> bool:
+    """Whether a run writes its files on a background thread: the
+    ``--no-background-writer`` flag, else ``configured`` (``output.background``),
+    and never with a single core (nothing to overlap)."""
+    on = _overrides["background"]
+    on = configured if on is None else on
+    return bool(on) and available_cores() > 1
+
+
+# configuration section ([runtime]) ---------------------------------------------------------------
+@register_section("runtime")
+@dataclass(frozen=True)
+class RuntimeConfig(Section):
+    """Taichi runtime."""
+
+    _prefix = "runtime"
+
+    arch: str = param("cpu", "Taichi backend ('gpu' = the best available GPU backend).",
+                      choices=("cpu", "cuda", "vulkan", "metal", "opengl", "gpu"))
+    threads: int = param(0, "CPU threads of the Taichi runtime; 0 = all cores.", "threads",
+                         min=0)
+    max_hours: float = param(72.0, "Refuse, before day 0, a run whose predicted compute time "
+                             "(a lower bound from the solver, the unknowns, the ramp steps, the "
+                             "days and the diffusion substeps; see tcallus.healing.preflight) "
+                             "exceeds this; 0 = no limit.", "hours", min=0.0)

@@ -6,7 +6,8 @@ One module per subcommand group, each registering its parsers:
 :mod:`~tcallus.cli.compare`; the
 shared flags, logging and exit codes are in :mod:`~tcallus.cli.common`.
 Every subcommand that computes takes ``--arch`` and ``--threads`` (Taichi
-backend); only this package calls :func:`tcallus.runtime.init`.
+backend and threads; ``run`` and ``reproduce`` also ``--processes`` and
+``--no-background-writer``); only this package calls :func:`tcallus.runtime.init`.
 """
 from __future__ import annotations
 

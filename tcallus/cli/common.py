@@ -43,12 +43,22 @@ def add_config_flags(p: argparse.ArgumentParser) -> None:
 
 
 def add_compute_flags(p: argparse.ArgumentParser) -> None:
-    """``--arch``, ``--threads``, ``-q``, ``-v``: a subcommand that computes."""
+    """``--arch``, ``--threads``, ``--processes``, ``--no-background-writer``,
+    ``-q``, ``-v``: a subcommand that computes. Each compute flag has one
+    meaning and overrides its config key for this invocation (not recorded in
+    the run's config.toml; :mod:`tcallus.runtime`)."""
     p.add_argument("--arch", default=None, help="Taichi backend: cpu, cuda, vulkan, metal, opengl, gpu")
-    p.add_argument("--threads", type=int, default=None,
-                   help="CPU threads of the Taichi kernels, processes of the direct "
-                        "solver's elimination tree, and (1) no background writer (default: "
-                        "all cores; the tree from 20,000 unknowns, i.e. level >= 1)")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="CPU threads of the Taichi kernels (runtime.threads; default: all "
+                        "cores). Only those: the direct solver's processes are --processes, "
+                        "the background writer --no-background-writer")
+    p.add_argument("--processes", type=int, default=None, metavar="N",
+                   help="processes of the direct solver's elimination tree (solver.processes; "
+                        "default 0 = all cores from 20,000 unknowns, i.e. level >= 1, one below)")
+    p.add_argument("--no-background-writer", dest="background_writer", action="store_false",
+                   default=None,
+                   help="write each day's files in the main loop, not on a background thread "
+                        "(output.background = false)")
     add_log_flags(p)
 
 
@@ -66,16 +76,21 @@ def load(args, extra_sets=()):
 
 
 def init_runtime(args, config=None) -> None:
-    """Taichi on ``--arch`` / ``--threads``, else the config's ``runtime`` section."""
+    """Taichi on ``--arch`` / ``--threads``, else the config's ``runtime``
+    section; ``--processes`` and ``--no-background-writer`` for the run
+    (:func:`tcallus.runtime.set_overrides`)."""
     from .. import runtime
 
     arch = args.arch or (config.runtime.arch if config is not None else "cpu")
-    if args.threads is not None and args.threads < 0:
-        raise InputError(f"--threads {args.threads}: must be >= 0 (0 = all cores)")
+    for flag, value in (("--threads", args.threads), ("--processes", getattr(args, "processes", None))):
+        if value is not None and value < 0:
+            raise InputError(f"{flag} {value}: must be >= 0 (0 = all cores)")
     threads = args.threads if args.threads is not None else (
         config.runtime.threads if config is not None else 0)
     threads = threads or None  # 0 = all cores
     runtime.init(arch=arch, threads=threads)
+    runtime.set_overrides(processes=getattr(args, "processes", None),
+                          background=getattr(args, "background_writer", None))
 
 
 def setup_logging(args, folder: Path | None = None) -> None:

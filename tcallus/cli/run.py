@@ -59,9 +59,9 @@ def cmd_run(args) -> int:
                              "with --set (and --allow-config-change), not --config/--preset")
         cfg = None
         if args.sets or extra:  # on top of the run's own configuration
-            from ..config import load_config
+            from ..config import load_run_config
 
-            cfg = load_config(out / "config.toml", list(args.sets) + extra)
+            cfg = load_run_config(out / "config.toml", list(args.sets) + extra)
     else:
         cfg = load(args, extra)
         out = args.out or Path("runs") / f"{cfg.model.origin}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -70,13 +70,13 @@ def cmd_run(args) -> int:
     args._folder = out
     # the writer lock first: a second writer stops before it writes even a log line
     with folder_lock(out, command=command_line()):
+        setup_logging(args, out)
         if args.resume:
-            from ..config import load_config
+            from ..config import load_run_config
 
-            cfg_for_runtime = cfg if cfg is not None else load_config(out / "config.toml")
+            cfg_for_runtime = cfg if cfg is not None else load_run_config(out / "config.toml")
         else:
             cfg_for_runtime = cfg
-        setup_logging(args, out)
         init_runtime(args, cfg_for_runtime)
         from ..io.run_folder import run_to_folder
 

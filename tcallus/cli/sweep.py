@@ -37,7 +37,9 @@ def add_parsers(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster or pool (default: cores / --threads)")
     p.add_argument("--threads", type=int, default=1, metavar="T",
-                   help="Taichi CPU threads per worker (default 1)")
+                   help="CPU share of each worker (default 1): its Taichi threads and its "
+                        "direct solver's processes; with 1 it writes without a background "
+                        "thread (tcallus.studies.case.ensure_runtime)")
     p.add_argument("--arch", default=None,
                    help="Taichi backend of the workers (default: each case's runtime.arch)")
     p.add_argument("--retries", type=int, default=2,

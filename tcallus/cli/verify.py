@@ -13,7 +13,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--case", action="append", help="only this case (repeatable)")
     p.add_argument("--json", action="store_true", help="print a JSON list of results")
     p.add_argument("--arch", default=None)
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=int, default=None, help="CPU threads of the Taichi kernels")
     p.add_argument("-q", "--quiet", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
     p.set_defaults(fn=cmd_verify)

@@ -47,12 +47,15 @@ Units: days, mm^2/day; densities in the unit of ``n_max`` (normally 1).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Callable, Mapping, Protocol
 
 import numpy as np
 
 from .geometry import ORIGIN_LAYERS
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
 
 #: cell origins: the boundary layers of paper Fig. 5 (soft tissue, periosteum,
 #: marrow, all three) and "instant" (cells everywhere at day 0, n = n_max)
@@ -186,3 +189,34 @@ def make_cell_model(config, geometry) -> CellModel:
     if name not in CELL_MODELS:
         raise ValueError(f"unknown cell model {name!r}; allowed: {', '.join(CELL_MODELS)}")
     return CELL_MODELS[name](config, geometry)
+
+
+# configuration section ([cells]) ---------------------------------------------------------------
+@register_section("cells")
+@dataclass(frozen=True)
+class CellsConfig(Section):
+    """Progenitor cells: the cell model and its parameters (paper eq. 3; eq. 4 and the
+    lineages in the sub-sections)."""
+
+    _prefix = "cells"
+
+    model: str = param("diffusion", "Cell model (tcallus.healing.cells): diffusion = the paper's "
+                       "spreading by diffusion from the origin (eq. 3); proliferation = eq. 4 "
+                       "(mitosis driven by a growth factor, death); lineages = MSCs, "
+                       "fibroblasts, chondrocytes and osteoblasts (Isaksson et al. 2008).",
+                       choices=tuple(CELL_MODELS))
+    moving_origin: bool = param(False, "Let the soft-tissue cell origin follow the callus as it "
+                                "resorbs: each day the source is the layer of non-resorbed "
+                                "callus elements facing the surrounding soft tissue (void, or "
+                                "resorbed callus connected to it); docs/model.md. Periosteal "
+                                "and marrow origins stay fixed.")
+    reaction_step: float = param(0.1, "Largest (per-cell rate x substep) of the reaction terms "
+                                 "(proliferation, lineages): bounds the splitting error and keeps "
+                                 "the lineage densities positive.", "dimensionless", min=0.001,
+                                 max=0.5)
+    diffusion: float = param(0.0, "Cell diffusion coefficient D; 0 selects the paper's value "
+                             f"for the origin ({PAPER_DIFFUSION_SINGLE} for a single origin, "
+                             f"{PAPER_DIFFUSION_ALL} for 'all'); unused for 'instant'.",
+                             "mm^2/day", min=0.0)
+    n_max: float = param(1.0, "Maximum cell density (the source value); densities are "
+                         "normalised by it.", "cells, normalised", min=0.0, min_exclusive=True)

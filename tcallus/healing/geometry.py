@@ -48,6 +48,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..grid import AxisymGrid, graded_axis
+from tcallus.config.registry import register_section
+from tcallus.config.schema import ConfigError, Section, param
 
 log = logging.getLogger(__name__)
 
@@ -505,3 +507,62 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     log.info("callus model level %d, h = %g mm: %d active elements (paper: %d)",
              level, he, grid.n_active, PAPER_ELEMENTS)
     return model
+
+
+# configuration section ([geometry]) ------------------------------------------------------------
+_DIMS = CallusDimensions()
+
+
+@register_section("geometry")
+@dataclass(frozen=True)
+class GeometryConfig(Section):
+    """Quarter model of the fractured tibia (mm); see tcallus.healing.geometry.
+
+    Defaults: the paper's human tibia (section 2.3); the callus and model
+    lengths are read off Fig. 4.
+    """
+
+    _prefix = "geometry"
+
+    cortex_outer_radius: float = param(
+        _DIMS.cortex_outer_radius, "Periosteal radius r_co of the cortex (outer diameter 30 mm).",
+        "mm", min=0.0, min_exclusive=True)
+    cortex_inner_radius: float = param(
+        _DIMS.cortex_inner_radius, "Endosteal radius r_ci of the cortex (inner diameter 18 mm).",
+        "mm", min=0.0, min_exclusive=True)
+    gap: float = param(_DIMS.gap, "Full fracture gap; the quarter model holds gap/2 above the "
+                       "fracture plane z = 0.", "mm", min=0.0, min_exclusive=True)
+    callus_outer_radius: float = param(_DIMS.callus_outer_radius,
+                                       "External callus radius R_c at the fracture plane "
+                                       "(48 mm diameter); must exceed cortex_outer_radius.",
+                                       "mm", min=0.0, min_exclusive=True)
+    external_callus_half_length: float = param(
+        _DIMS.external_callus_half_length, "Axial extent L_ext of the external callus along the "
+        "periosteum from z = 0; in (gap/2, model_half_length].", "mm", min=0.0, min_exclusive=True)
+    internal_callus_half_length: float = param(
+        _DIMS.internal_callus_half_length, "Axial extent L_int of the internal callus in the "
+        "medullary canal from z = 0 (marrow beyond); in (gap/2, model_half_length).", "mm",
+        min=0.0, min_exclusive=True)
+    model_half_length: float = param(_DIMS.model_half_length,
+                                     "Axial extent L of the model; the cortical shaft is loaded "
+                                     "at z = L.", "mm", min=0.0, min_exclusive=True)
+    callus_profile: str = param(_DIMS.callus_profile,
+                                "Shape of the outer callus surface R(z): a quarter ellipse or a "
+                                "straight taper.", choices=CALLUS_PROFILES)
+    drained_faces: tuple[str, ...] = param(
+        DEFAULT_DRAINED, "Boundary faces held at zero pore pressure (p = 0); all "
+        "others are impermeable.", choices=DRAINABLE_FACES, kind="list[str]")
+
+    def dims_dict(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`~tcallus.healing.geometry.CallusDimensions`."""
+        return {f.name: getattr(self, f.name) for f in fields(CallusDimensions)}
+
+    def dimensions(self) -> CallusDimensions:
+        """The validated :class:`~tcallus.healing.geometry.CallusDimensions`."""
+        try:
+            return CallusDimensions(**self.dims_dict())
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+
+    def _cross_check(self) -> None:
+        self.dimensions()

@@ -32,6 +32,7 @@ lineages.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -40,6 +41,8 @@ from . import geometry as geo
 from .moving_origin import last_codes, origin_source
 from .regulation import FRACTION_NAMES
 from .tissues import TissueCode
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
 
 CALLUS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
 LINEAGE_NAMES = ("fibroblasts", "chondrocytes", "osteoblasts")
@@ -159,3 +162,51 @@ class LineageCells:
         if not self.instant:
             out["diffusion_mm2_per_day"] = self.D
         return out
+
+
+# configuration section ([cells.lineages]) ------------------------------------------------------
+@register_section("cells.lineages")
+@dataclass(frozen=True)
+class LineagesConfig(Section):
+    """Lineage-specific cells (cells.model = "lineages"; Isaksson et al. 2008, Checa &
+    Prendergast 2009).
+
+    MSCs diffuse from the origin (coefficient of cells.diffusion), proliferate,
+    die, and differentiate at differentiation_rate into the lineage of the
+    regulation rule's tissue of the previous day (fibrous -> fibroblasts,
+    cartilage -> chondrocytes, immature or mature bone -> osteoblasts,
+    resorption -> none); differentiated cells proliferate and die, and do not
+    move; where the rule names another lineage they die faster (mismatch_apoptosis).
+    Mitosis is logistic in the total density (all four share n_max).
+    Rates: Isaksson et al. 2008 as read in public code citing the paper
+    (unconfirmed in the paper); the MSC apoptosis rate is assumed.
+    """
+
+    _prefix = "cells.lineages"
+
+    msc_proliferation: float = param(0.6, "MSC mitosis rate (Isaksson et al. 2008).", "1/day",
+                                     min=0.0, max=10.0)
+    msc_apoptosis: float = param(0.05, "MSC death rate (assumed as the fibroblasts').", "1/day",
+                                 min=0.0, max=10.0)
+    differentiation_rate: float = param(0.3, "Share of the MSCs differentiating per day where "
+                                        "the rule names a lineage (Checa & Prendergast 2009 "
+                                        "lattice model: 30 % a day; unconfirmed).", "1/day",
+                                        min=0.0, max=10.0)
+    fibroblast_proliferation: float = param(0.55, "Fibroblast mitosis rate (Isaksson et al. "
+                                            "2008).", "1/day", min=0.0, max=10.0)
+    fibroblast_apoptosis: float = param(0.05, "Fibroblast death rate (Isaksson et al. 2008).",
+                                        "1/day", min=0.0, max=10.0)
+    chondrocyte_proliferation: float = param(0.2, "Chondrocyte mitosis rate (Isaksson et al. "
+                                             "2008).", "1/day", min=0.0, max=10.0)
+    chondrocyte_apoptosis: float = param(0.1, "Chondrocyte death rate (Isaksson et al. 2008).",
+                                         "1/day", min=0.0, max=10.0)
+    osteoblast_proliferation: float = param(0.3, "Osteoblast mitosis rate (Isaksson et al. "
+                                            "2008).", "1/day", min=0.0, max=10.0)
+    osteoblast_apoptosis: float = param(0.16, "Osteoblast death rate (Isaksson et al. 2008).",
+                                        "1/day", min=0.0, max=10.0)
+    mismatch_apoptosis: float = param(
+        0.3, "Extra death rate of a differentiated lineage where the rule's tissue of the "
+        "previous day belongs to another lineage (cells outside their mechanical niche; "
+        "Isaksson et al. 2008 regulate apoptosis by the stimulus, their functions were not "
+        "read: the value is assumed, equal to differentiation_rate; 0 = the rates alone).",
+        "1/day", min=0.0, max=10.0)

@@ -23,12 +23,15 @@ reference concentration). Parameters: ``[cells]``, ``[cells.proliferation]``,
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
 
 from . import geometry as geo
 from .moving_origin import last_codes, origin_source
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
 
 CALLUS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
 
@@ -157,3 +160,62 @@ def steady_profile_axisym(r: np.ndarray, a: float, D_c: float, decay: float,
     inner = P / decay * (1.0 - x * k1(x) * i0(ra))
     outer = P / decay * x * i1(x) * k0(np.maximum(ra, 1e-300))
     return np.where(ra < x, inner, outer)
+
+
+# configuration sections ([cells.proliferation], [cells.growth_factor]) -------------------------
+@register_section("cells.proliferation")
+@dataclass(frozen=True)
+class ProliferationConfig(Section):
+    """Mitosis and death of the cells (paper eq. 4, cells.model = "proliferation").
+
+    dn/dt = D lap n + s(c) n (1 - n/n_max) - k n, s(c) = basal_rate + mitosis_rate
+    c / (half_saturation + c): logistic mitosis (saturating at n_max) driven by
+    the growth factor c of [cells.growth_factor]. The paper's eq. 4 (after
+    Sherratt et al. 1992) leaves the form of s(c) open; the logistic saturation
+    and the Michaelis-Menten dependence are this code's choice. Rates: Isaksson
+    et al. 2008 (MSC proliferation 0.6/day; read in public code citing the
+    paper, not in the paper itself). s = k = 0 is the diffusion model.
+    """
+
+    _prefix = "cells.proliferation"
+
+    mitosis_rate: float = param(0.6, "Growth-factor-driven mitosis rate s_1 (per cell, at "
+                                "c >> half_saturation); Isaksson et al. 2008 MSC proliferation "
+                                "0.6/day (unconfirmed in the paper).", "1/day", min=0.0, max=10.0)
+    basal_rate: float = param(0.0, "Mitosis rate s_0 without growth factor.", "1/day",
+                              min=0.0, max=10.0)
+    half_saturation: float = param(0.1, "Growth factor c at which the driven mitosis is half "
+                                   "its maximum (Bailon-Plaza & van der Meulen 2001 use K = 0.1 "
+                                   "in their dimensionless units; unconfirmed).",
+                                   "growth factor, in units of its reference concentration",
+                                   min=1e-6, max=1e3)
+    death_rate: float = param(0.05, "Death or removal rate k of the cells (Isaksson et al. 2008: "
+                              "fibroblast apoptosis 0.05/day; unconfirmed).", "1/day",
+                              min=0.0, max=10.0)
+
+
+@register_section("cells.growth_factor")
+@dataclass(frozen=True)
+class GrowthFactorConfig(Section):
+    """Mitosis-inducing growth factor c (cells.model = "proliferation").
+
+    dc/dt = D_c lap c - decay c + production n/n_max, no flux into cortex or void,
+    c = initial in the callus (the fracture haematoma) on day 0, 0 elsewhere.
+    c is in units of a reference concentration (the haematoma's, by default 1).
+    Values: orders of magnitude only; Bailon-Plaza & van der Meulen 2001 give
+    dimensionless ones (diffusion 0.005, decay 100, production 50-500) whose
+    scales were not confirmed here.
+    """
+
+    _prefix = "cells.growth_factor"
+
+    diffusion: float = param(0.5, "Diffusion coefficient D_c of the growth factor (a protein "
+                             "of ~30 kDa in tissue: ~1e-7 cm^2/s ~ 1 mm^2/day; assumed).",
+                             "mm^2/day", min=0.0, max=100.0)
+    decay: float = param(0.5, "Decay rate of the growth factor (half-life ~1.4 days; assumed).",
+                         "1/day", min=0.0, max=100.0)
+    production: float = param(0.5, "Production by the cells, per n_max of cell density "
+                              "(assumed: steady state c = production/decay = 1 with cells "
+                              "everywhere).", "reference concentration/day", min=0.0, max=100.0)
+    initial: float = param(1.0, "Growth factor released by the fracture haematoma: c in the "
+                           "callus on day 0.", "reference concentration", min=0.0, max=1e3)

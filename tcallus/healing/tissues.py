@@ -20,11 +20,13 @@ differentiated codes FIBROUS ... RESORPTION.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from types import MappingProxyType
 from typing import Mapping, NamedTuple
 
 import numpy as np
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
 
 #: m^4/(N s) -> mm^4/(N s)
 M4_TO_MM4 = 1e12
@@ -164,3 +166,56 @@ def property_arrays(tissues: Mapping[str, Tissue] = TISSUES,
     for c, t in rows:
         E[c], nu[c], k[c], phi[c] = t.E, t.nu, t.permeability_mm4, t.porosity
     return PropertyTable(E, nu, k, phi)
+
+
+# configuration sections ([tissues], [tissues.<tissue>]) ----------------------------------------
+@dataclass(frozen=True)
+class TissueParams(Section):
+    """Biphasic properties of one tissue (paper Table 1; porosity assumed, not in the paper)."""
+
+    _prefix = "tissues.<tissue>"
+
+    E: float = param(GRANULATION.E, "Young's modulus of the drained solid.", "MPa", min=0.0,
+                     min_exclusive=True)
+    nu: float = param(GRANULATION.nu, "Poisson's ratio of the drained solid.", "dimensionless",
+                      min=-1.0, max=0.5, min_exclusive=True, max_exclusive=True)
+    permeability: float = param(GRANULATION.permeability, "Permeability k, SI as printed in Table 1 "
+                                "(the solver works in mm^4/(N s): 1e12 x this).", "m^4/(N s)",
+                                min=0.0, min_exclusive=True)
+    porosity: float = param(GRANULATION.porosity, "Fluid volume fraction (assumed: 0.8 for soft and "
+                            "trabecular tissues, 0.04 for cortical bone); at least 0.001, "
+                            "since the interstitial velocity is the Darcy flux / porosity.",
+                            "dimensionless", min=1e-3, max=1.0, max_exclusive=True)
+
+    @classmethod
+    def of(cls, name: str) -> "TissueParams":
+        """Default (Table 1) properties of the tissue ``name``."""
+        t = TISSUES[name]
+        return cls(E=t.E, nu=t.nu, permeability=t.permeability, porosity=t.porosity)
+
+
+@register_section("tissues")
+@dataclass(frozen=True)
+class TissuesConfig(Section):
+    """Material properties of each tissue (Lacroix & Prendergast 2002, Table 1)."""
+
+    _prefix = "tissues"
+
+    def table(self) -> dict[str, Tissue]:
+        """``name -> Tissue`` (:mod:`tcallus.healing.tissues`) with these properties."""
+        out = {}
+        for f in fields(self):
+            p = getattr(self, f.name)
+            out[f.name] = replace(TISSUES[f.name], E=p.E, nu=p.nu,
+                                              permeability=p.permeability, porosity=p.porosity)
+        return out
+
+
+def _register_tissue(name: str) -> None:
+    t = TISSUES[name]
+    label = name.replace("_", " ")
+    register_section(f"tissues.{name}", TissueParams, doc=f"{label.capitalize()}: {t.source}.",
+                     factory=lambda: TissueParams.of(name))
+
+for _name in TISSUES:
+    _register_tissue(_name)

@@ -4,7 +4,9 @@
 :class:`~tcallus.healing.simulation.HealingState` under its own name (the cell
 model's, e.g. ``cells``, and the tissue history's, ``history.*``), the scalar
 bookkeeping (day, IFS and fraction logs, bridging day) and the hash of the
-resolved config. Arrays are saved and restored by name, without per-field
+resolved config with its format (:mod:`tcallus.config.hashing`; checkpoints
+written before the format was recorded hold a hash of every key, which is not
+compared: the folder's config.toml decides). Arrays are saved and restored by name, without per-field
 code; a checkpoint whose arrays do not match the model (another cell model,
 grid or smoothing window) is refused with a message naming them.
 
@@ -22,12 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config.hashing import HASH_FORMAT
 from ..errors import InputError
 from ..healing.simulation import RESERVED_NAMES, HealingState
 from .writers import atomic_write_bytes
 
 CHECKPOINT = Path("state") / "checkpoint.npz"
 FORMAT_VERSION = 2
+#: the checkpoint's entries that are not state arrays
+META_NAMES = (*RESERVED_NAMES, "config_hash_format")
 
 
 class CheckpointError(InputError):
@@ -43,7 +48,7 @@ def checkpoint_arrays(state: HealingState, config_hash: str) -> dict:
         ifs_log=np.asarray(state.ifs_log, dtype=float).copy(),
         fraction_log=np.asarray(state.fraction_log, dtype=float).reshape(len(state.fraction_log), -1).copy(),
         bridged_day=np.array(-1 if state.bridged_day is None else state.bridged_day),
-        config_hash=np.array(config_hash),
+        config_hash=np.array(config_hash), config_hash_format=np.array(HASH_FORMAT),
     )
     return arrays
 
@@ -58,10 +63,13 @@ def write_checkpoint(folder: Path, arrays: dict) -> Path:
     return path
 
 
-def checkpoint_config_hash(folder: Path) -> str:
+def checkpoint_config_hash(folder: Path) -> tuple[str, int | None]:
+    """The config hash stored in the folder's checkpoint and its format (None:
+    written before the format was recorded, tcallus <= 7558555)."""
     path = Path(folder) / CHECKPOINT
     with _open(path) as z:
-        return str(z["config_hash"])
+        fmt = int(z["config_hash_format"]) if "config_hash_format" in z.files else None
+        return str(z["config_hash"]), fmt
 
 
 def _open(path: Path):
@@ -80,7 +88,7 @@ def restore_arrays(state: HealingState, saved, where: str) -> None:
     The names, shapes and dtypes must be those of ``state`` (the model's);
     otherwise :class:`CheckpointError` names what differs.
     """
-    names = set(saved) - set(RESERVED_NAMES)
+    names = set(saved) - set(META_NAMES)
     want = set(state.arrays)
     if names != want:
         parts = []

@@ -6,7 +6,10 @@ observers (history, fields, checkpoint, progress) to
 The summary's ``status`` is ``running`` while days are being computed,
 ``finished`` or ``failed`` afterwards, so a half-finished folder is never
 mistaken for a result. ``resume=True`` continues a killed or failed run from
-its last checkpoint (same history as an uninterrupted run).
+its last checkpoint (same history as an uninterrupted run); the folder's
+config.toml is read with the current schema (:func:`tcallus.config.load_run_config`:
+renamed keys migrated with one logged line each, keys added since at their
+defaults), so a folder written by an older tcallus resumes.
 """
 from __future__ import annotations
 
@@ -21,7 +24,8 @@ from .. import __version__
 from ..errors import InputError, signal_of
 from ..healing.preflight import check_run
 from ..healing.simulation import HealingSimulation
-from ..runtime import cpu_threads, current_arch, requested_arch
+from ..config.hashing import HASH_FORMAT
+from ..runtime import background_writer, current_arch, requested_arch
 from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
 from .lock import folder_lock
 from .writers import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
@@ -172,12 +176,12 @@ def write_figures(folder: Path, sim: HealingSimulation, label: str) -> None:
 
 
 def _prepare_resume(config, out: Path, allow_config_change: bool):
-    from ..config import load_config
+    from ..config import load_run_config
 
     if not (out / "config.toml").exists() or not (out / CHECKPOINT).exists():
         raise RunFolderError(f"--resume {out}: not a resumable run folder (needs config.toml and "
                              f"{CHECKPOINT}); start it with tcallus run --out {out}")
-    saved = load_config(out / "config.toml")
+    saved = load_run_config(out / "config.toml")
     if config is None:
         return saved, []
     changes = saved.diff(config)
@@ -260,8 +264,8 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
     hist = HistoryWriter(out / "history.csv")
     fw = FieldWriter.from_config(out, config.output)
 
-    # on a worker thread unless the run was given one thread (--threads 1)
-    writer = DayWriter(fw, out, config.hash(), background=cpu_threads() > 1)
+    # on a worker thread unless output.background = false or --no-background-writer
+    writer = DayWriter(fw, out, config.hash(), background=background_writer(config.output.background))
     prog = Progress(config.model.max_days, label=label, quiet=quiet,
                     initial=0 if state is None else state.day + 1)
     t0 = time.perf_counter()
@@ -312,6 +316,7 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
                  "elements_active": int(sim.grid.n_active), "dofs": int(sim.poro.system.n),
                  "wall_seconds_this_session": time.perf_counter() - t0,
                  "tcallus_version": __version__, "config_hash": config.hash(),
+                 "config_hash_format": HASH_FORMAT,
                  "arch": current_arch(), "arch_requested": requested_arch()}
         if error:
             extra["error"] = error

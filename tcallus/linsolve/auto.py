@@ -25,6 +25,8 @@ class AutoSolver(LinearSolver):
     """The fastest solver that fits: ``direct`` (factorised once per day) while
     its predicted peak memory stays below ``memory_fraction`` of the machine's
     memory, ``mg-gmres`` beyond (or from ``threshold`` unknowns when given).
+    ``processes``: the direct solver's processes (``solver.processes``; 0 =
+    automatic, :meth:`~tcallus.linsolve.direct.solver.DirectSolver.tree_processes`).
 
     Measured by bench/solver.py on the 2-core development machine (one day,
     10-step ramp, callus model): the multifrontal direct solver's day is ~3x
@@ -42,13 +44,14 @@ class AutoSolver(LinearSolver):
     DIRECT_OVERHEAD = 1.5
 
     def __init__(self, threshold: int | None = None, memory_fraction: float = 0.4,
-                 **mg_options):
+                 processes: int = 0, **mg_options):
         super().__init__()
         if not 0 < memory_fraction <= 1:
             raise ValueError(f"memory_fraction={memory_fraction} must be in (0, 1]")
         self.threshold = None if threshold is None else int(threshold)
         self.memory_fraction = float(memory_fraction)
         self._mg_options = mg_options
+        self.processes = int(processes)
         self.inner: LinearSolver | None = None
 
     def choose(self, n: int) -> str:
@@ -75,7 +78,7 @@ class AutoSolver(LinearSolver):
             else:
                 from .direct.solver import DirectSolver
 
-                self.inner = DirectSolver()
+                self.inner = DirectSolver(threads=self.processes)
             log.info("solver auto: direct predicted %.0f MB for %d unknowns",
                      self.direct_mb(system.n), system.n)
             log.info("solver auto: %s for %d unknowns", name, system.n)

@@ -25,12 +25,13 @@ from .base import LinearSolver
 
 #: name -> (module, class, {solver option: [solver] config key})
 _REGISTRY = {
-    "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {}),
+    "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {"threads": "processes"}),
     "jacobi-cg": ("tcallus.linsolve.cg.schur_cg", "SchurJacobiCG",
                   {"rtol": "rtol", "inner_rtol": "inner_rtol", "maxit": "max_iterations"}),
     "taichi-ldlt": ("tcallus.linsolve.direct.taichi_ldlt", "TaichiLDLTSolver", {}),
     "mg-gmres": ("tcallus.linsolve.multigrid.gmres", "MultigridGMRES", {"maxit": "max_iterations"}),
-    "auto": ("tcallus.linsolve.auto", "AutoSolver", {"maxit": "max_iterations"}),
+    "auto": ("tcallus.linsolve.auto", "AutoSolver", {"maxit": "max_iterations",
+                                                     "processes": "processes"}),
 }
 
 #: the solver names
@@ -58,7 +59,7 @@ def config_options(config) -> dict:
     """The options that the ``[solver]`` section ``config`` (a
     :class:`~tcallus.config.SolverConfig`, or anything with its attributes)
     sets for its solver ``config.name``: the iterative solvers' tolerances and
-    iteration limit (``mg-gmres``'s tolerance is per block and keeps its own
+    iteration limit, the direct solver's processes (``mg-gmres``'s tolerance is per block and keeps its own
     default, see :class:`~tcallus.linsolve.multigrid.gmres.MultigridGMRES`)."""
     _check(config.name)
     return {opt: getattr(config, key) for opt, key in _REGISTRY[config.name][2].items()}

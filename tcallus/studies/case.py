@@ -39,6 +39,7 @@ import time
 import traceback
 from pathlib import Path
 
+from ..config.hashing import stored_hash_matches
 from ..io.lock import LOCK_NAME, folder_lock
 
 log = logging.getLogger(__name__)
@@ -51,17 +52,28 @@ STATES = ("new", "finished", "resumable", "restart", "changed")
 
 
 def ensure_runtime(arch: str = "cpu", threads: int | None = 1) -> None:
-    """Initialise Taichi in this process unless already done with these settings."""
+    """Initialise Taichi in this process unless already done with these settings.
+
+    ``threads`` (a study worker's share of the cores; None: the caller's
+    process, left as it is) also bounds the direct solver's processes and,
+    with 1, turns the background writer off, as ``--processes`` and
+    ``--no-background-writer`` would for ``tcallus run``
+    (:func:`tcallus.runtime.set_overrides`)."""
     from .. import runtime
 
     runtime.init(arch=arch, threads=threads)
+    if threads is not None:
+        runtime.set_overrides(processes=threads, background=threads > 1)
 
 
 def _folder_config_hash(folder: Path) -> str | None:
-    from ..config import ConfigError, load_config
+    """The hash of the folder's config.toml, read with the current schema
+    (:func:`tcallus.config.load_run_config`: renamed keys migrated, keys added
+    since at their defaults); None if it is unreadable."""
+    from ..config import ConfigError, load_run_config
 
     try:
-        return load_config(folder / "config.toml").hash()
+        return load_run_config(folder / "config.toml").hash()
     except (ConfigError, OSError):
         return None
 
@@ -74,6 +86,12 @@ def folder_state(folder: Path, config_hash: str) -> str:
     configuration with a checkpoint. ``restart``: an unfinished run without
     a usable checkpoint (killed before day 0 ended). ``changed``: a run of
     another configuration (the sweep file changed).
+
+    A folder's configuration is the hash recomputed from its config.toml
+    (:mod:`tcallus.config.hashing`); the hashes stored in its summary.json and
+    checkpoint must agree with it when they are of the current format, and
+    are not compared when they are older (a folder written before the format
+    was recorded), so a folder of an older tcallus is still recognised.
     """
     from ..io.checkpoint import CHECKPOINT, CheckpointError, checkpoint_config_hash
 
@@ -86,12 +104,12 @@ def folder_state(folder: Path, config_hash: str) -> str:
     if h is not None and h != config_hash:
         return "changed"
     summary = read_summary(folder)
-    if h == config_hash and summary.get("status") == "finished" \
-            and summary.get("config_hash", config_hash) == config_hash:
+    if h == config_hash and summary.get("status") == "finished" and stored_hash_matches(
+            summary.get("config_hash"), summary.get("config_hash_format"), config_hash):
         return "finished"
     if h == config_hash and (folder / CHECKPOINT).exists():
         try:
-            if checkpoint_config_hash(folder) == config_hash:
+            if stored_hash_matches(*checkpoint_config_hash(folder), config_hash):
                 return "resumable"
         except (CheckpointError, KeyError, ValueError, OSError):
             pass

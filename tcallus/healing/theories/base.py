@@ -22,6 +22,9 @@ BONE_TISSUES = {"immature_bone": TissueCode.IMMATURE_BONE, "mature_bone": Tissue
 
 #: how a rule's compressive pressure p_c (MPa, positive in compression) is read
 PRESSURE_DEFINITIONS = ("total", "pore")
+#: the doc of a theory section's ``pressure`` key
+PRESSURE_DOC = ("Compressive pressure p_c (MPa, positive in compression): total = -sigma_h of "
+               "the total (solid + fluid) stress, pore = the pore pressure.")
 
 
 @dataclass(frozen=True)

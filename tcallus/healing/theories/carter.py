@@ -26,7 +26,10 @@ import numpy as np
 
 from tcallus.healing.tissues import CODE_DTYPE, TissueCode
 
-from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, RuleResult, check_choice, check_positive,
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
+
+from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice, check_positive,
                    compressive_pressure, pressure_stimulus)
 
 
@@ -85,3 +88,31 @@ class CarterRule:
     def parameters_used(self) -> dict:
         return {"theory": self.name, **{f.name: getattr(self.params, f.name)
                                         for f in fields(self.params)}}
+
+
+# configuration section ([regulation.carter]) ---------------------------------------------------
+@register_section("regulation.carter")
+@dataclass(frozen=True)
+class CarterConfig(Section):
+    """Carter et al. (1998) as used by Isaksson et al. (2006): hydrostatic stress and
+    maximum principal strain.
+
+    Cartilage where p_c > pressure_limit (compression); otherwise fibrous where
+    eps_1 > tensile_strain_limit, bone where not. p_c is positive in compression.
+    """
+
+    _prefix = "regulation.carter"
+
+    pressure_limit: float = param(DEFAULT_PARAMS.pressure_limit, "Compressive pressure above which "
+                                  "cartilage forms.", "MPa", min=0.0, max=100.0,
+                                  min_exclusive=True)
+    tensile_strain_limit: float = param(DEFAULT_PARAMS.tensile_strain_limit, "Maximum principal strain "
+                                        "above which fibrous tissue forms (below the pressure "
+                                        "limit).", "strain, dimensionless", min=0.0, max=1.0,
+                                        min_exclusive=True)
+    pressure: str = param(DEFAULT_PARAMS.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
+    bone_tissue: str = param(DEFAULT_PARAMS.bone_tissue, "Tissue of the bone band (the rule has one).",
+                             choices=tuple(BONE_TISSUES))
+
+    def params(self) -> CarterParams:
+        return CarterParams(**{f.name: getattr(self, f.name) for f in fields(self)})

@@ -31,7 +31,10 @@ import numpy as np
 
 from tcallus.healing.tissues import CODE_DTYPE, TissueCode
 
-from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, RuleResult, check_choice, check_positive,
+from tcallus.config.registry import register_section
+from tcallus.config.schema import ConfigError, Section, param, show
+
+from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice, check_positive,
                    compressive_pressure, pressure_stimulus)
 
 
@@ -104,3 +107,45 @@ class ClaesHeigeleRule:
     def parameters_used(self) -> dict:
         return {"theory": self.name, **{f.name: getattr(self.params, f.name)
                                         for f in fields(self.params)}}
+
+
+# configuration section ([regulation.claes_heigele]) --------------------------------------------
+@register_section("regulation.claes_heigele")
+@dataclass(frozen=True)
+class ClaesHeigeleConfig(Section):
+    """Claes & Heigele (1999): principal strain of largest magnitude and hydrostatic pressure.
+
+    Bone (intramembranous) where |eps| <= bone_strain_max and |p_c| <=
+    pressure_limit; cartilage (endochondral) where |eps| <= cartilage_strain_max
+    and p_c > pressure_limit (compression); otherwise fibrous (connective
+    tissue or fibrocartilage). p_c is positive in compression.
+    """
+
+    _prefix = "regulation.claes_heigele"
+
+    bone_strain_max: float = param(DEFAULT_PARAMS.bone_strain_max, "Largest principal strain magnitude of "
+                                   "the intramembranous-bone band.", "strain, dimensionless",
+                                   min=0.0, max=1.0, min_exclusive=True)
+    cartilage_strain_max: float = param(DEFAULT_PARAMS.cartilage_strain_max, "Largest principal strain "
+                                        "magnitude of the endochondral (cartilage) band.",
+                                        "strain, dimensionless", min=0.0, max=1.0,
+                                        min_exclusive=True)
+    pressure_limit: float = param(DEFAULT_PARAMS.pressure_limit, "Pressure limit: |p_c| at or below it "
+                                  "allows bone, compressive p_c above it gives cartilage.", "MPa",
+                                  min=0.0, max=100.0, min_exclusive=True)
+    pressure: str = param(DEFAULT_PARAMS.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
+    bone_tissue: str = param(DEFAULT_PARAMS.bone_tissue, "Tissue of the bone band (the rule has one).",
+                             choices=tuple(BONE_TISSUES))
+    strain: str = param(DEFAULT_PARAMS.strain, "Which principal strain is the rule's 'local strain' "
+                        "(its magnitude): max_abs_principal = max(|e1|, |e3|), min_principal "
+                        "= e3 (as the Checa-lineage lattice models).", choices=tuple(STRAINS))
+
+    def _cross_check(self) -> None:
+        if not self.bone_strain_max < self.cartilage_strain_max:
+            raise ConfigError(
+                f"{self._prefix}.bone_strain_max = {show(self.bone_strain_max)}: must be < "
+                f"{self._prefix}.cartilage_strain_max = {show(self.cartilage_strain_max)} "
+                "(strain, dimensionless)")
+
+    def params(self) -> ClaesHeigeleParams:
+        return ClaesHeigeleParams(**{f.name: getattr(self, f.name) for f in fields(self)})

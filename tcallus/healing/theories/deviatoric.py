@@ -23,6 +23,8 @@ from typing import Mapping
 import numpy as np
 
 from .base import RuleResult, check_positive, five_bands
+from tcallus.config.registry import register_section
+from tcallus.config.schema import ConfigError, Section, param, show
 
 _A = 0.0375
 
@@ -77,3 +79,47 @@ class DeviatoricRule:
     def parameters_used(self) -> dict:
         return {"theory": self.name, **{f.name: getattr(self.params, f.name)
                                         for f in fields(self.params)}}
+
+
+# configuration section ([regulation.deviatoric]) -----------------------------------------------
+@register_section("regulation.deviatoric")
+@dataclass(frozen=True)
+class DeviatoricConfig(Section):
+    """Octahedral shear strain alone (Isaksson et al. 2006); defaults: Prendergast's
+    bands times a = 0.0375 (the paper's own limits were not retrieved).
+
+    Bands (upper limits inclusive): gamma > cartilage_max fibrous, >
+    immature_bone_max cartilage, > mature_bone_max immature bone, >
+    resorption_max mature bone, otherwise resorption.
+    """
+
+    _prefix = "regulation.deviatoric"
+
+    resorption_max: float = param(DEFAULT_PARAMS.resorption_max, "Octahedral shear strain at or below "
+                                  "which bone resorbs (0.01 x 0.0375).",
+                                  "octahedral shear strain, dimensionless", min=0.0, max=1.0,
+                                  min_exclusive=True)
+    mature_bone_max: float = param(DEFAULT_PARAMS.mature_bone_max, "Upper limit of mature bone "
+                                   "(0.267 x 0.0375).", "octahedral shear strain, dimensionless",
+                                   min=0.0, max=1.0, min_exclusive=True)
+    immature_bone_max: float = param(DEFAULT_PARAMS.immature_bone_max, "Upper limit of immature bone "
+                                     "(1 x 0.0375).", "octahedral shear strain, dimensionless",
+                                     min=0.0, max=1.0, min_exclusive=True)
+    cartilage_max: float = param(DEFAULT_PARAMS.cartilage_max, "Upper limit of cartilage (3 x 0.0375); "
+                                 "above: fibrous.", "octahedral shear strain, dimensionless",
+                                 min=0.0, max=1.0, min_exclusive=True)
+
+    _ORDER = ("resorption_max", "mature_bone_max", "immature_bone_max", "cartilage_max")
+
+    def _cross_check(self) -> None:
+        order = self._ORDER
+        for lo_name, hi_name in zip(order[:-1], order[1:]):
+            lo, hi = getattr(self, lo_name), getattr(self, hi_name)
+            if not lo < hi:
+                raise ConfigError(
+                    f"{self._prefix}.{hi_name} = {show(hi)}: must be > {self._prefix}.{lo_name} "
+                    f"= {show(lo)} (limits must increase: {' < '.join(order)}; octahedral "
+                    "shear strain, dimensionless)")
+
+    def params(self) -> DeviatoricParams:
+        return _deviatoric.DeviatoricParams(**{k: getattr(self, k) for k in self._ORDER})

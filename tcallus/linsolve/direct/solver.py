@@ -30,9 +30,10 @@ class DirectSolver(LinearSolver):
     quasi-definite), one triangle stored, dense work in BLAS-3. Independent
     subtrees go to ``threads`` processes (:mod:`tcallus.linsolve.direct.mf_team`: this one
     and worker processes sharing the factor in shared memory; threads gained
-    nothing, the per-front Python work holds the GIL). Default
-    (:meth:`tree_processes`): the runtime's ``threads`` (``--threads N``), else
-    all cores from :attr:`TEAM_MIN_UNKNOWNS` unknowns up, else one. Measured
+    nothing, the per-front Python work holds the GIL): ``threads``
+    (``solver.processes``; :meth:`tree_processes`), unless ``--processes N``
+    overrides it; 0 or None: all cores from :attr:`TEAM_MIN_UNKNOWNS` unknowns
+    up, else one. Measured
     on the 2-core machine at L2: factorisation 1.6x, 10 solves 1.4x on 2
     processes; the factor is bitwise that of one process. If the workers
     cannot start or die, the solver goes on in one process (logged).
@@ -56,11 +57,11 @@ class DirectSolver(LinearSolver):
             raise ValueError(f"ordering={ordering!r}; allowed: {', '.join(self.ORDERINGS)}")
         if method not in self.METHODS:
             raise ValueError(f"method={method!r}; allowed: {', '.join(self.METHODS)}")
-        if threads is not None and int(threads) < 1:
-            raise ValueError(f"threads={threads} must be >= 1")
+        if threads is not None and int(threads) < 0:
+            raise ValueError(f"threads={threads} must be >= 0 (0 = automatic)")
         self.ordering = ordering
         self.method = method
-        self.threads = None if threads is None else int(threads)
+        self.threads = int(threads) if threads else None
         self.check_rtol = check_rtol
         self._perm_key = None
         self._symbolic = None
@@ -83,17 +84,16 @@ class DirectSolver(LinearSolver):
     TEAM_SOLVE_MIN_UNKNOWNS = 50_000
 
     def tree_processes(self, n: int) -> int:
-        """Processes that factorise the tree: ``threads`` if given, else the
-        runtime's ``threads`` (``--threads N``), else all cores for systems of
-        at least :attr:`TEAM_MIN_UNKNOWNS` unknowns, else one."""
-        from ...runtime import cpu_threads, requested_threads
+        """Processes that factorise the tree: the command line's ``--processes``
+        (:func:`tcallus.runtime.solver_processes`), else ``threads`` if given
+        (``solver.processes``), else all cores of the process for systems of at
+        least :attr:`TEAM_MIN_UNKNOWNS` unknowns, else one."""
+        from ...runtime import available_cores, solver_processes
 
-        if self.threads is not None:
-            return self.threads
-        req = requested_threads()
+        req = solver_processes(self.threads or 0)
         if req is not None:
-            return int(req)
-        return cpu_threads() if n >= self.TEAM_MIN_UNKNOWNS else 1
+            return req
+        return available_cores() if n >= self.TEAM_MIN_UNKNOWNS else 1
 
     def close(self) -> None:
         """Stop the worker processes, if any (also done at exit)."""

@@ -1,0 +1,298 @@
+"""The section tree of a configuration: its keys, their lookup, and the methods
+every root configuration has (:class:`ConfigBase`).
+
+A root configuration (:class:`tcallus.config.Config`, assembled by
+:mod:`tcallus.config.root`) is a frozen dataclass of sections, each a frozen
+dataclass of parameters and sub-sections. :class:`KeyTable` lists its full
+keys (``section.key``), their fields and defaults, and its sections; the
+functions here turn nested mappings into checked ``{full_key: value}``
+(:func:`flatten`, unknown keys are errors that suggest the nearest known one)
+and apply them to a tree (:func:`apply`).
+
+Keys that moved are errors that name the new key (:data:`MOVED_KEYS`), e.g.
+``regulation.a`` (before the regulation-rule sections) is now
+``regulation.prendergast.a``; a run folder's own ``config.toml`` is migrated
+instead (:func:`tcallus.config.load_run_config`).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import fields
+from typing import Any, Iterable, Iterator, Mapping
+
+import tomli_w
+
+from .hashing import config_hash
+from .schema import (ConfigError, Section, _allowed_text, _coerce, _is_param, _is_section,
+                     _show, _suggest)
+
+__all__ = ["ConfigBase", "KeyTable", "MOVED_KEYS", "RENAMED_KEYS", "key_table", "flatten",
+           "apply", "lookup", "unknown_key", "walk", "comment"]
+
+#: keys that moved -> their new names: an error naming the new one in a config
+#: file or --set, migrated with a logged line in a run folder's config.toml
+MOVED_KEYS: dict[str, str] = {
+    f"regulation.{k}": f"regulation.prendergast.{k}"
+    for k in ("a", "b", "fibrous_above", "cartilage_above", "immature_bone_above",
+              "mature_bone_above")}
+
+#: keys renamed since run folders recorded their config.toml (none yet beyond
+#: MOVED_KEYS): old -> new, migrated like MOVED_KEYS when a folder is read
+RENAMED_KEYS: dict[str, str] = {}
+
+
+def walk(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
+    """Yield ``(full_key, field, value)`` of every parameter, depth first, in field order."""
+    for f in fields(obj):
+        key = f"{prefix}{f.name}"
+        v = getattr(obj, f.name)
+        if _is_section(f):
+            yield from walk(v, key + ".")
+        elif _is_param(f):
+            yield key, f, v
+
+
+def _walk_sections(obj: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    for f in fields(obj):
+        if _is_section(f):
+            key = f"{prefix}{f.name}"
+            v = getattr(obj, f.name)
+            yield key, v
+            yield from _walk_sections(v, key + ".")
+
+
+def _plain(v: Any) -> Any:
+    return list(v) if isinstance(v, tuple) else v
+
+
+class KeyTable:
+    """The keys of a root configuration class: ``fields`` (full key ->
+    dataclass field), ``defaults`` (full key -> default value) and
+    ``section_keys`` (section path -> its default section), in declaration order."""
+
+    def __init__(self, root_cls: type):
+        default = root_cls()
+        self.default = default
+        self.fields: dict[str, dataclasses.Field] = {k: f for k, f, _ in walk(default)}
+        self.defaults: dict[str, Any] = {k: v for k, _, v in walk(default)}
+        self.section_keys: dict[str, Any] = dict(_walk_sections(default))
+
+
+_TABLES: dict[type, KeyTable] = {}
+
+
+def key_table(root_cls: type) -> KeyTable:
+    """The (cached) :class:`KeyTable` of ``root_cls``."""
+    t = _TABLES.get(root_cls)
+    if t is None:
+        t = _TABLES[root_cls] = KeyTable(root_cls)
+    return t
+
+
+def comment(text: str, width: int = 88) -> str:
+    """``text`` as ``#`` comment lines wrapped at ``width``."""
+    import textwrap
+
+    if text.startswith("#"):
+        return text
+    if not text:
+        return "#"
+    return "\n".join(textwrap.wrap(text, width - 2, initial_indent="# ",
+                                   subsequent_indent="# ")) or "#"
+
+
+def unknown_key(t: "KeyTable", key: str, *, is_table: bool = False) -> ConfigError:
+    """Error for an unknown full key, suggesting the nearest known key or section."""
+    head, _, leaf = key.rpartition(".")
+    if key in MOVED_KEYS:
+        new = MOVED_KEYS[key]
+        return ConfigError(f"{key} is now {new} (each regulation theory has its parameters in "
+                           f"its own section, [{new.rpartition('.')[0]}])")
+    if is_table:
+        return ConfigError(f"unknown section [{key}]{_suggest(key, t.section_keys)}; "
+                           f"sections: {_top_sections(t)}")
+    if key in t.section_keys:
+        sub = [k[len(key) + 1:] for k in t.fields if k.startswith(key + ".")]
+        return ConfigError(f"{key} is a section, not a key; its keys: {', '.join(sub)}")
+    if head in t.section_keys:
+        local = [k for k in t.fields if k.rpartition(".")[0] == head]
+        if not local:  # a section of sections ([tissues])
+            subs = [k for k in t.section_keys if k.rpartition(".")[0] == head]
+            examples = [k for k in t.fields if k.startswith(subs[0] + ".")]
+            hint = next((f" (e.g. {k!r})" for k in examples if k.endswith("." + leaf)), "")
+            return ConfigError(f"unknown key {key!r}{hint}: [{head}] holds only the sections "
+                               f"{', '.join(subs)}")
+        hint = _suggest(key, local)
+        if not hint:
+            same_leaf = [k for k in t.fields if k.rpartition(".")[2] == leaf]
+            hint = f" (did you mean {same_leaf[0]!r}?)" if same_leaf else _suggest(key, t.fields)
+        keys = ", ".join(k.rpartition(".")[2] for k in local)
+        return ConfigError(f"unknown key {key!r}{hint}; keys of [{head}]: {keys}")
+    hint = _suggest(key, t.fields)
+    if not hint:
+        same_leaf = [k for k in t.fields if k.rpartition(".")[2] == leaf]
+        hint = f" (did you mean {same_leaf[0]!r}?)" if same_leaf else ""
+    where = f"no section [{head}]" if head else "keys belong to a section"
+    return ConfigError(f"unknown key {key!r}: {where}{hint}; sections: {_top_sections(t)}")
+
+
+def _top_sections(t: "KeyTable") -> str:
+    return ", ".join(k for k in t.section_keys if "." not in k)
+
+
+def lookup(t: "KeyTable", key: str) -> dataclasses.Field:
+    try:
+        return t.fields[key]
+    except KeyError:
+        raise unknown_key(t, key) from None
+
+
+def flatten(t: "KeyTable", data: Mapping[str, Any], source: str | None,
+            prefix: str = "") -> dict[str, Any]:
+    """Nested mapping -> ``{full_key: canonical value}``, rejecting unknown keys."""
+    where = f"{source}: " if source else ""
+    out: dict[str, Any] = {}
+    for name, value in data.items():
+        key = f"{prefix}{name}"
+        if key in t.section_keys:
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{where}{key} = {_show(value)}: {key} is a section; "
+                                  f"expected a table [{key}]")
+            out.update(flatten(t, value, source, key + "."))
+        elif key in t.fields:
+            meta = t.fields[key].metadata
+            if isinstance(value, Mapping):
+                raise ConfigError(f"{where}{key}: expected a value "
+                                  f"({_allowed_text(meta)}), got a table")
+            try:
+                out[key] = _coerce(key, value, meta)
+            except ConfigError as e:
+                raise ConfigError(f"{where}{e}") from None
+        else:
+            err = unknown_key(t, key, is_table=isinstance(value, Mapping))
+            raise ConfigError(f"{where}{err}") from None
+    return out
+
+
+def apply(config: Any, flat: Mapping[str, Any]) -> Any:
+    """Replace the (already coerced) ``flat`` values in a section tree; validates."""
+    direct: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for key, value in flat.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = value
+    for head, sub in nested.items():
+        direct[head] = apply(getattr(config, head), sub)
+    if not direct:
+        return config
+    return dataclasses.replace(config, **direct)
+
+
+class ConfigBase(Section):
+    """The methods of a root configuration (the root's fields, its sections,
+    are added by :mod:`tcallus.config.root`)."""
+
+    _prefix = "config"
+
+    def _cross_check(self) -> None:
+        self.validate()
+
+    # construction ----------------------------------------------------------
+    @classmethod
+    def default(cls):
+        """All defaults (the paper's scenario with cells from all three origins)."""
+        return cls()
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, base=None, source: str | None = None):
+        """Build from a nested mapping (a parsed TOML document) that may set any subset
+        of the keys; the rest come from ``base`` (default: the defaults).
+
+        Unknown sections and keys are errors; ``source`` (a file name) prefixes
+        the messages about the document's structure.
+        """
+        base = cls.default() if base is None else base
+        return apply(base, flatten(key_table(cls), data, source))
+
+    def validate(self):
+        """Re-run every check (they also run on construction); return ``self``.
+
+        Checks between fields of one section live in that section
+        (regulation threshold order, geometry via ``CallusDimensions``);
+        checks between sections belong here.
+        """
+        for f in fields(self):
+            sec = getattr(self, f.name)
+            if _is_section(f) and not isinstance(sec, f.metadata["section"]):
+                raise ConfigError(f"{f.name}: expected a {f.metadata['section'].__name__}, "
+                                  f"got {type(sec).__name__}")
+        return self
+
+    def replace(self, changes: Mapping[str, Any] | None = None, /, **kw: Any):
+        """A new, validated Config with ``section.key`` values changed.
+
+        ``config.replace(**{"model.origin": "marrow", "tissues.cartilage.E": 12.0})``;
+        a section name with a mapping (``replace(model={"max_days": 30})``) sets
+        several keys of it.
+        """
+        t = key_table(type(self))
+        flat: dict[str, Any] = {}
+        for key, value in {**(dict(changes) if changes else {}), **kw}.items():
+            if key in t.section_keys and isinstance(value, Mapping):
+                flat.update(flatten(t, value, None, prefix=key + "."))
+            elif key in t.section_keys and dataclasses.is_dataclass(value):
+                flat.update({k: v for k, _, v in walk(value, key + ".")})
+            else:
+                flat[key] = _coerce(key, value, lookup(t, key).metadata)
+        return apply(self, flat)
+
+    # access ----------------------------------------------------------------
+    def get(self, key: str) -> Any:
+        """Value of ``section.key`` (lists as tuples)."""
+        lookup(key_table(type(self)), key)
+        obj: Any = self
+        for part in key.split("."):
+            obj = getattr(obj, part)
+        return obj
+
+    def items(self) -> Iterator[tuple[str, Any]]:
+        """``(section.key, value)`` of every parameter, in declaration order."""
+        for key, _, v in walk(self):
+            yield key, v
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict (lists, not tuples): the canonical form, TOML-ready."""
+        def conv(obj):
+            out = {}
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                out[f.name] = conv(v) if _is_section(f) else _plain(v)
+            return out
+        return conv(self)
+
+    def to_toml(self, header_lines: Iterable[str] = ()) -> str:
+        """Plain TOML of every key (for ``config.toml`` in the run folder).
+
+        ``header_lines`` (version, command line, date...) become ``#`` comments on top.
+        """
+        head = "".join(comment(line) + "\n" for line in header_lines)
+        return head + ("\n" if head else "") + tomli_w.dumps(self.to_dict())
+
+    def changed(self) -> dict[str, Any]:
+        """``section.key -> value`` of the keys whose value differs from the default."""
+        defaults = key_table(type(self)).defaults
+        return {k: v for k, v in self.items() if v != defaults[k]}
+
+    def hash(self) -> str:
+        """sha256 (hex) of the hash format and the keys that differ from their
+        defaults (:mod:`tcallus.config.hashing`): equal configs give equal
+        hashes, and a key added later with a default changes no hash."""
+        return config_hash(self.changed())
+
+    def diff(self, other) -> dict[str, tuple[Any, Any]]:
+        """``section.key -> (self value, other value)`` of the keys that differ."""
+        mine = dict(self.items())
+        return {k: (mine[k], v) for k, v in other.items() if mine[k] != v}

@@ -1,0 +1,35 @@
+"""The ``[model]`` configuration section: the scenario (cell origin, days) and the
+discretisation (refinement level, element sizes).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
+from tcallus.healing.cells import ORIGINS
+
+__all__ = ["ModelConfig"]
+
+
+@register_section("model")
+@dataclass(frozen=True)
+class ModelConfig(Section):
+    """Simulation scenario and discretisation."""
+
+    _prefix = "model"
+
+    origin: str = param(
+        "all", "Origin of the progenitor cells (paper Fig. 5): the surrounding soft tissue, "
+        "the cambial layer of the periosteum, the bone-marrow interface, all three, or "
+        "'instant' (cells everywhere at day 0, n = n_max).", choices=ORIGINS)
+    max_days: int = param(120, "Number of healing days to simulate; one iteration is one day.",
+                          "days", min=1)
+    level: int = param(0, "Refinement level: the near-field element size is "
+                       "element_size / 2**level (each level ~4x the elements).",
+                       "dimensionless", min=0, max=5)
+    element_size: float = param(0.5, "Element size of the near-field grid at level 0.", "mm",
+                                min=0.0, max=5.0, min_exclusive=True)
+    far_field_factor: float = param(
+        2.0, "Axial spacing beyond both callus ends, as a multiple of the near-field element "
+        "size (1 = uniform grid).", "dimensionless", min=1.0)

@@ -1,0 +1,83 @@
+"""The configuration sections of the poroelastic analysis: ``[loading]`` (the axial
+load and its ramp) and ``[mechanics]`` (kinematics, solid law, Newton and GMRES of
+large strain).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
+
+__all__ = ["LoadingConfig", "MechanicsConfig"]
+
+
+@register_section("loading")
+@dataclass(frozen=True)
+class LoadingConfig(Section):
+    """Axial compressive load on the cortical shaft (paper: 500 N ramped over 0.5 s)."""
+
+    _prefix = "loading"
+
+    peak_force: float = param(500.0, "Total axial compressive force on the cortical shaft end "
+                              "(full ring, not the quarter model).", "N", min=0.0,
+                              min_exclusive=True)
+    ramp_time: float = param(0.5, "Duration of the linear load ramp; stimuli are evaluated at "
+                             "the peak load.", "s", min=0.0, min_exclusive=True)
+    ramp_steps: int = param(10, "Number of backward-Euler time steps of the ramp.",
+                            "dimensionless", min=1, max=1000)
+    load_mode: str = param("traction", "How the load is applied to the cortex end: uniform "
+                           "axial traction, or a rigid platen (uniform displacement).",
+                           choices=("traction", "rigid"))
+
+
+@register_section("mechanics")
+@dataclass(frozen=True)
+class MechanicsConfig(Section):
+    """Kinematics and solid law of the poroelastic analysis (see docs/model.md, "Large
+    strain (total Lagrange)")."""
+
+    _prefix = "mechanics"
+
+    kinematics: str = param("small", "small: the linear small-strain biphasic model (one "
+                            "factorisation a day); large: the paper's total-Lagrangian "
+                            "formulation (finite strain, Newton-Raphson per ramp step, the "
+                            "500 N as a dead load on the reference area).",
+                            choices=("small", "large"))
+    solid: str = param("svk", "Drained solid law in large strain: svk (St Venant-Kirchhoff, "
+                       "what a linear-elastic material is in a total-Lagrange code such as "
+                       "the paper's DIANA) or neo-hookean (FEBio's compressible form); both "
+                       "have Table 1's E and nu as their small-strain limit.",
+                       choices=("svk", "neo-hookean"))
+    stimulus_strain: str = param("green-lagrange", "Strain measure of the stimuli in large "
+                                 "strain (octahedral shear strain, principal strains): "
+                                 "green-lagrange or logarithmic (Hencky).",
+                                 choices=("green-lagrange", "logarithmic"))
+    newton: str = param("modified", "Newton method in large strain: modified (the default: "
+                        "the factorisation of each ramp step's first iteration kept for its "
+                        "later iterations; measured 1.3-2x faster than full) or full (the "
+                        "symmetric part of the tangent refactorised every iteration); both "
+                        "solve the exact tangent by GMRES preconditioned with that "
+                        "factorisation, so both converge quadratically.",
+                        choices=("full", "modified"))
+    newton_rtol: float = param(1e-6, "Newton convergence in large strain: each block "
+                               "residual (momentum, fluid mass) below this times the size of "
+                               "its balancing terms (round-off floor ~1e-12).",
+                               "dimensionless", min=1e-11, max=0.1)
+    newton_max_iterations: int = param(25, "Newton iterations of a ramp step before the "
+                                       "step is cut.", "dimensionless", min=1, max=100)
+    krylov_rtol: float = param(1e-10, "GMRES tolerance on the exact (non-symmetric) Newton "
+                               "tangent in large strain (relative, block-scaled residual; "
+                               "round-off floor ~1e-14).", "dimensionless", min=1e-14,
+                               max=1e-2)
+    preconditioner_precision: str = param(
+        "single", "Precision of the factorisation's solves that precondition GMRES in large "
+        "strain (the factor is computed in double either way): single (the default: the "
+        "factor rounded to float32, half the memory traffic of a solve, which is bound by "
+        "it; relative error ~1e-7, so GMRES converges as with double; a GMRES solve that "
+        "fails is repeated in double; on the CPU backend, a GPU backend solves in double) "
+        "or double.", choices=("single", "double"))
+    max_step_cuts: int = param(4, "In large strain, a ramp step whose Newton iterations "
+                               "diverge or invert an element (J <= 0) is halved up to this "
+                               "many times, then the day fails naming the element.",
+                               "dimensionless", min=0, max=6)
