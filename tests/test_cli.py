@@ -108,3 +108,38 @@ def test_run_full_output_sets_output_full(monkeypatch, tmp_path):
         with pytest.raises(SystemExit):
             args.fn(args)
         assert seen["full"] is full
+
+
+def test_compute_flags_have_one_meaning_each(monkeypatch, tmp_path):
+    """--threads sets Taichi's threads only; --processes the direct solver's
+    processes; --no-background-writer the writer; none is recorded in the config."""
+    import tcallus.cli as tcli
+    from tcallus import runtime
+    from tcallus.cli.common import init_runtime
+    from tcallus.config import Config
+
+    seen = {}
+    monkeypatch.setattr(runtime, "init", lambda arch, threads: seen.update(arch=arch, threads=threads))
+    monkeypatch.setattr(runtime, "_overrides", {"processes": None, "background": None})
+    monkeypatch.setattr(runtime, "available_cores", lambda: 4)
+    parse = tcli.build_parser().parse_args
+
+    init_runtime(parse(["run", "--threads", "1"]), Config())
+    assert seen == {"arch": "cpu", "threads": 1}
+    assert runtime.solver_processes(0) is None and runtime.background_writer(True)
+
+    init_runtime(parse(["run", "--processes", "3", "--no-background-writer"]), Config())
+    assert seen["threads"] is None  # all cores
+    assert runtime.solver_processes(0) == 3 and not runtime.background_writer(True)
+
+    init_runtime(parse(["run"]), Config().replace(**{"solver.processes": 2, "output.background": False,
+                                                      "runtime.threads": 2}))
+    assert seen["threads"] == 2
+    assert runtime.solver_processes(2) == 2 and not runtime.background_writer(False)
+    monkeypatch.setattr(runtime, "available_cores", lambda: 1)
+    assert not runtime.background_writer(True)  # nothing to overlap on one core
+
+    with pytest.raises(Exception, match=r"--processes -1: must be >= 0"):
+        init_runtime(parse(["run", "--processes", "-1"]), Config())
+    text = tcli.build_parser()._subparsers._group_actions[0].choices["run"].format_help()
+    assert "--processes" in text and "--no-background-writer" in text

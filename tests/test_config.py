@@ -364,3 +364,72 @@ def test_moved_keys_name_their_new_key(tmp_path):
         load_config(p)
     p.write_text("[regulation.prendergast]\na = 0.05\n")
     assert load_config(p).regulation.prendergast.a == 0.05
+
+
+# sections registered by their own modules ------------------------------------------------------
+def test_a_new_section_registers_without_editing_the_config_package(tmp_path):
+    """A theory (or cell model) module declares and registers its section; it is
+    in Config, --set and config --show once the module is imported before the
+    configuration is first used."""
+    import subprocess
+    import sys
+    import textwrap
+
+    (tmp_path / "my_theory.py").write_text(textwrap.dedent('''
+        from dataclasses import dataclass
+        from tcallus.config.registry import register_section
+        from tcallus.config.schema import Section, param
+
+        @register_section("regulation.my_theory")
+        @dataclass(frozen=True)
+        class MyTheoryConfig(Section):
+            """A throw-away theory."""
+            _prefix = "regulation.my_theory"
+            limit: float = param(0.5, "Its one limit.", "MPa", min=0.0, max=1.0)
+    '''))
+    code = textwrap.dedent('''
+        import my_theory
+        from tcallus.config import Config, config_to_commented_toml, load_config
+        c = load_config(None, ["regulation.my_theory.limit=0.25"])
+        assert c.regulation.my_theory.limit == 0.25
+        assert Config().regulation.my_theory.limit == 0.5
+        assert [f for f in Config().regulation.__dataclass_fields__][-1] == "my_theory"
+        text = config_to_commented_toml()
+        assert "[regulation.my_theory]" in text and "# A throw-away theory." in text
+        assert text.index("[regulation.deviatoric]") < text.index("[regulation.my_theory]")
+        assert text.index("[regulation.my_theory]") < text.index("[tissues.granulation]")
+        assert Config().hash() == Config.default().hash()
+        try:
+            load_config(None, ["regulation.my_theory.limit=2"])
+        except Exception as e:
+            assert "regulation.my_theory.limit = 2: must be in [0, 1] (MPa)" in str(e), e
+        else:
+            raise AssertionError("no error")
+        from tcallus.config.registry import register_section
+        try:  # too late: the configuration exists
+            register_section("regulation.late", my_theory.MyTheoryConfig)
+        except RuntimeError as e:
+            assert "already assembled" in str(e)
+        else:
+            raise AssertionError("no error")
+        print("ok")
+    ''')
+    import os
+
+    env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_config_hash_covers_only_keys_that_differ_from_the_defaults():
+    from tcallus.config import HASH_FORMAT
+    from tcallus.config.hashing import config_hash
+
+    assert D.hash() == config_hash({})
+    c = D.replace(**{"model.max_days": 30, "output.map_days": [1, 2]})
+    assert c.changed() == {"model.max_days": 30, "output.map_days": (1, 2)}
+    assert c.hash() == config_hash({"output.map_days": [1, 2], "model.max_days": 30})
+    assert HASH_FORMAT == 2
+    # pinned: a key added later with a default must not change these
+    assert D.hash() == "fb9738e5c0b5a0ebb79bccf47a1eb5eef4962122af31a9ec0c5edd01d6b6212b"

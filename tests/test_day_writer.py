@@ -29,7 +29,7 @@ def rows(out):
 @pytest.fixture
 def background(monkeypatch):
     def force(on):
-        monkeypatch.setattr("tcallus.runtime.cpu_threads", lambda: 2 if on else 1)
+        monkeypatch.setattr("tcallus.runtime.available_cores", lambda: 2 if on else 1)
     return force
 
 
