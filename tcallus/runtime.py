@@ -124,27 +124,12 @@ def requested_arch() -> str | None:
     return _state["arch"]
 
 
-def requested_threads() -> int | None:
-    """The ``threads`` given to :func:`init` (None: not set, Taichi uses all cores)."""
-    t = _state["threads"]
-    return int(t) if t else None
-
-
 def available_cores() -> int:
     """The CPU cores available to this process (its affinity mask)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - non-Linux
         return max(1, os.cpu_count() or 1)
-
-
-def cpu_threads() -> int:
-    """CPU threads of the Taichi kernels: the ``threads`` given to :func:`init`,
-    else the cores available to this process."""
-    t = _state["threads"]
-    if t:
-        return int(t)
-    return available_cores()
 
 
 def set_overrides(processes: int | None = None, background: bool | None = None) -> None:

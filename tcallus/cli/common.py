@@ -82,14 +82,15 @@ def init_runtime(args, config=None) -> None:
     from .. import runtime
 
     arch = args.arch or (config.runtime.arch if config is not None else "cpu")
-    for flag, value in (("--threads", args.threads), ("--processes", getattr(args, "processes", None))):
+    processes = getattr(args, "processes", None)
+    for flag, value in (("--threads", args.threads), ("--processes", processes)):
         if value is not None and value < 0:
             raise InputError(f"{flag} {value}: must be >= 0 (0 = all cores)")
     threads = args.threads if args.threads is not None else (
         config.runtime.threads if config is not None else 0)
     threads = threads or None  # 0 = all cores
     runtime.init(arch=arch, threads=threads)
-    runtime.set_overrides(processes=getattr(args, "processes", None),
+    runtime.set_overrides(processes=processes,
                           background=getattr(args, "background_writer", None))
 
 

@@ -53,7 +53,7 @@ _EXPORTS = {
     "config_to_commented_toml": "toml_doc", "iter_params": "toml_doc",
 }
 
-#: the section classes, by the names config.py exported
+#: the section classes, by the names tcallus.config exported before it was a package
 _SECTION_NAMES = {
     "ModelConfig": "model", "GeometryConfig": "geometry", "LoadingConfig": "loading",
     "CellsConfig": "cells", "ProliferationConfig": "cells.proliferation",

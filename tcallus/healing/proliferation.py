@@ -18,7 +18,7 @@ Numerics: :class:`tcallus.healing.reaction_diffusion.ProliferationSolver`.
 
 State arrays: ``cells`` (unit of n_max) and ``growth_factor`` (unit of the
 reference concentration). Parameters: ``[cells]``, ``[cells.proliferation]``,
-``[cells.growth_factor]`` (units and sources in tcallus/config.py).
+``[cells.growth_factor]`` (units and sources in their sections at the end of this module).
 """
 from __future__ import annotations
 

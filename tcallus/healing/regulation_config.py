@@ -17,6 +17,8 @@ from tcallus.healing.theories import user as _user_rule
 
 __all__ = ["PrendergastConfig", "RegulationConfig"]
 
+_REG = DEFAULT_PARAMS  #: the defaults of the section's keys
+
 
 @register_section("regulation.prendergast")
 @dataclass(frozen=True)
@@ -30,19 +32,19 @@ class PrendergastConfig(Section):
 
     _prefix = "regulation.prendergast"
 
-    a: float = param(DEFAULT_PARAMS.a, "Normaliser of the maximum octahedral shear strain gamma.",
+    a: float = param(_REG.a, "Normaliser of the maximum octahedral shear strain gamma.",
                      "octahedral shear strain, dimensionless", min=0.0, min_exclusive=True)
-    b: float = param(DEFAULT_PARAMS.b_um_per_s, "Normaliser of the interstitial fluid velocity v.", "um/s",
+    b: float = param(_REG.b_um_per_s, "Normaliser of the interstitial fluid velocity v.", "um/s",
                      min=0.0, min_exclusive=True)
-    fibrous_above: float = param(DEFAULT_PARAMS.cartilage_max, "S above this: fibrous tissue.",
+    fibrous_above: float = param(_REG.cartilage_max, "S above this: fibrous tissue.",
                                  "stimulus S, dimensionless", min=0.0, min_exclusive=True)
-    cartilage_above: float = param(DEFAULT_PARAMS.immature_bone_max,
+    cartilage_above: float = param(_REG.immature_bone_max,
                                    "S above this (up to fibrous_above): cartilage.",
                                    "stimulus S, dimensionless", min=0.0, min_exclusive=True)
-    immature_bone_above: float = param(DEFAULT_PARAMS.mature_bone_max,
+    immature_bone_above: float = param(_REG.mature_bone_max,
                                        "S above this (up to cartilage_above): immature bone.",
                                        "stimulus S, dimensionless", min=0.0, min_exclusive=True)
-    mature_bone_above: float = param(DEFAULT_PARAMS.resorption_max,
+    mature_bone_above: float = param(_REG.resorption_max,
                                      "S above this (up to immature_bone_above): mature bone; "
                                      "at or below: resorption.",
                                      "stimulus S, dimensionless", min=0.0, min_exclusive=True)

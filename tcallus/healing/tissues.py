@@ -169,20 +169,23 @@ def property_arrays(tissues: Mapping[str, Tissue] = TISSUES,
 
 
 # configuration sections ([tissues], [tissues.<tissue>]) ----------------------------------------
+_GR = GRANULATION  #: the defaults of the section's keys
+
+
 @dataclass(frozen=True)
 class TissueParams(Section):
     """Biphasic properties of one tissue (paper Table 1; porosity assumed, not in the paper)."""
 
     _prefix = "tissues.<tissue>"
 
-    E: float = param(GRANULATION.E, "Young's modulus of the drained solid.", "MPa", min=0.0,
+    E: float = param(_GR.E, "Young's modulus of the drained solid.", "MPa", min=0.0,
                      min_exclusive=True)
-    nu: float = param(GRANULATION.nu, "Poisson's ratio of the drained solid.", "dimensionless",
+    nu: float = param(_GR.nu, "Poisson's ratio of the drained solid.", "dimensionless",
                       min=-1.0, max=0.5, min_exclusive=True, max_exclusive=True)
-    permeability: float = param(GRANULATION.permeability, "Permeability k, SI as printed in Table 1 "
+    permeability: float = param(_GR.permeability, "Permeability k, SI as printed in Table 1 "
                                 "(the solver works in mm^4/(N s): 1e12 x this).", "m^4/(N s)",
                                 min=0.0, min_exclusive=True)
-    porosity: float = param(GRANULATION.porosity, "Fluid volume fraction (assumed: 0.8 for soft and "
+    porosity: float = param(_GR.porosity, "Fluid volume fraction (assumed: 0.8 for soft and "
                             "trabecular tissues, 0.04 for cortical bone); at least 0.001, "
                             "since the interstitial velocity is the Darcy flux / porosity.",
                             "dimensionless", min=1e-3, max=1.0, max_exclusive=True)

@@ -6,9 +6,10 @@ model's, e.g. ``cells``, and the tissue history's, ``history.*``), the scalar
 bookkeeping (day, IFS and fraction logs, bridging day) and the hash of the
 resolved config with its format (:mod:`tcallus.config.hashing`; checkpoints
 written before the format was recorded hold a hash of every key, which is not
-compared: the folder's config.toml decides). Arrays are saved and restored by name, without per-field
-code; a checkpoint whose arrays do not match the model (another cell model,
-grid or smoothing window) is refused with a message naming them.
+compared: the folder's config.toml decides). Arrays are saved and restored by
+name, without per-field code; a checkpoint whose arrays do not match the model
+(another cell model, grid or smoothing window) is refused with a message
+naming them.
 
 It is written atomically (temporary file + rename) after the day's history row
 and fields, so after a crash at any moment the folder holds a consistent last

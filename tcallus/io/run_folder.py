@@ -265,7 +265,8 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
     fw = FieldWriter.from_config(out, config.output)
 
     # on a worker thread unless output.background = false or --no-background-writer
-    writer = DayWriter(fw, out, config.hash(), background=background_writer(config.output.background))
+    writer = DayWriter(fw, out, config.hash(),
+                       background=background_writer(config.output.background))
     prog = Progress(config.model.max_days, label=label, quiet=quiet,
                     initial=0 if state is None else state.day + 1)
     t0 = time.perf_counter()

@@ -59,8 +59,8 @@ def config_options(config) -> dict:
     """The options that the ``[solver]`` section ``config`` (a
     :class:`~tcallus.config.SolverConfig`, or anything with its attributes)
     sets for its solver ``config.name``: the iterative solvers' tolerances and
-    iteration limit, the direct solver's processes (``mg-gmres``'s tolerance is per block and keeps its own
-    default, see :class:`~tcallus.linsolve.multigrid.gmres.MultigridGMRES`)."""
+    iteration limit, the direct solver's processes (``mg-gmres``'s tolerance
+    is per block and keeps its own default, see :class:`~tcallus.linsolve.multigrid.gmres.MultigridGMRES`)."""
     _check(config.name)
     return {opt: getattr(config, key) for opt, key in _REGISTRY[config.name][2].items()}
 

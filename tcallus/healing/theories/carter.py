@@ -29,8 +29,8 @@ from tcallus.healing.tissues import CODE_DTYPE, TissueCode
 from tcallus.config.registry import register_section
 from tcallus.config.schema import Section, param
 
-from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice, check_positive,
-                   compressive_pressure, pressure_stimulus)
+from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice,
+                   check_positive, compressive_pressure, pressure_stimulus)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,9 @@ class CarterRule:
 
 
 # configuration section ([regulation.carter]) ---------------------------------------------------
+_CA = DEFAULT_PARAMS  #: the defaults of the section's keys
+
+
 @register_section("regulation.carter")
 @dataclass(frozen=True)
 class CarterConfig(Section):
@@ -103,15 +106,15 @@ class CarterConfig(Section):
 
     _prefix = "regulation.carter"
 
-    pressure_limit: float = param(DEFAULT_PARAMS.pressure_limit, "Compressive pressure above which "
+    pressure_limit: float = param(_CA.pressure_limit, "Compressive pressure above which "
                                   "cartilage forms.", "MPa", min=0.0, max=100.0,
                                   min_exclusive=True)
-    tensile_strain_limit: float = param(DEFAULT_PARAMS.tensile_strain_limit, "Maximum principal strain "
+    tensile_strain_limit: float = param(_CA.tensile_strain_limit, "Maximum principal strain "
                                         "above which fibrous tissue forms (below the pressure "
                                         "limit).", "strain, dimensionless", min=0.0, max=1.0,
                                         min_exclusive=True)
-    pressure: str = param(DEFAULT_PARAMS.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
-    bone_tissue: str = param(DEFAULT_PARAMS.bone_tissue, "Tissue of the bone band (the rule has one).",
+    pressure: str = param(_CA.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
+    bone_tissue: str = param(_CA.bone_tissue, "Tissue of the bone band (the rule has one).",
                              choices=tuple(BONE_TISSUES))
 
     def params(self) -> CarterParams:

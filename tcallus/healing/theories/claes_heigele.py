@@ -34,8 +34,8 @@ from tcallus.healing.tissues import CODE_DTYPE, TissueCode
 from tcallus.config.registry import register_section
 from tcallus.config.schema import ConfigError, Section, param, show
 
-from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice, check_positive,
-                   compressive_pressure, pressure_stimulus)
+from .base import (BONE_TISSUES, PRESSURE_DEFINITIONS, PRESSURE_DOC, RuleResult, check_choice,
+                   check_positive, compressive_pressure, pressure_stimulus)
 
 
 #: ``strain`` -> the stimulus it reads: the principal strain of largest magnitude, or the
@@ -110,6 +110,9 @@ class ClaesHeigeleRule:
 
 
 # configuration section ([regulation.claes_heigele]) --------------------------------------------
+_CH = DEFAULT_PARAMS  #: the defaults of the section's keys
+
+
 @register_section("regulation.claes_heigele")
 @dataclass(frozen=True)
 class ClaesHeigeleConfig(Section):
@@ -123,20 +126,20 @@ class ClaesHeigeleConfig(Section):
 
     _prefix = "regulation.claes_heigele"
 
-    bone_strain_max: float = param(DEFAULT_PARAMS.bone_strain_max, "Largest principal strain magnitude of "
+    bone_strain_max: float = param(_CH.bone_strain_max, "Largest principal strain magnitude of "
                                    "the intramembranous-bone band.", "strain, dimensionless",
                                    min=0.0, max=1.0, min_exclusive=True)
-    cartilage_strain_max: float = param(DEFAULT_PARAMS.cartilage_strain_max, "Largest principal strain "
+    cartilage_strain_max: float = param(_CH.cartilage_strain_max, "Largest principal strain "
                                         "magnitude of the endochondral (cartilage) band.",
                                         "strain, dimensionless", min=0.0, max=1.0,
                                         min_exclusive=True)
-    pressure_limit: float = param(DEFAULT_PARAMS.pressure_limit, "Pressure limit: |p_c| at or below it "
+    pressure_limit: float = param(_CH.pressure_limit, "Pressure limit: |p_c| at or below it "
                                   "allows bone, compressive p_c above it gives cartilage.", "MPa",
                                   min=0.0, max=100.0, min_exclusive=True)
-    pressure: str = param(DEFAULT_PARAMS.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
-    bone_tissue: str = param(DEFAULT_PARAMS.bone_tissue, "Tissue of the bone band (the rule has one).",
+    pressure: str = param(_CH.pressure, PRESSURE_DOC, choices=PRESSURE_DEFINITIONS)
+    bone_tissue: str = param(_CH.bone_tissue, "Tissue of the bone band (the rule has one).",
                              choices=tuple(BONE_TISSUES))
-    strain: str = param(DEFAULT_PARAMS.strain, "Which principal strain is the rule's 'local strain' "
+    strain: str = param(_CH.strain, "Which principal strain is the rule's 'local strain' "
                         "(its magnitude): max_abs_principal = max(|e1|, |e3|), min_principal "
                         "= e3 (as the Checa-lineage lattice models).", choices=tuple(STRAINS))
 

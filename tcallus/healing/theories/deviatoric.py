@@ -82,6 +82,9 @@ class DeviatoricRule:
 
 
 # configuration section ([regulation.deviatoric]) -----------------------------------------------
+_DV = DEFAULT_PARAMS  #: the defaults of the section's keys
+
+
 @register_section("regulation.deviatoric")
 @dataclass(frozen=True)
 class DeviatoricConfig(Section):
@@ -95,17 +98,17 @@ class DeviatoricConfig(Section):
 
     _prefix = "regulation.deviatoric"
 
-    resorption_max: float = param(DEFAULT_PARAMS.resorption_max, "Octahedral shear strain at or below "
+    resorption_max: float = param(_DV.resorption_max, "Octahedral shear strain at or below "
                                   "which bone resorbs (0.01 x 0.0375).",
                                   "octahedral shear strain, dimensionless", min=0.0, max=1.0,
                                   min_exclusive=True)
-    mature_bone_max: float = param(DEFAULT_PARAMS.mature_bone_max, "Upper limit of mature bone "
+    mature_bone_max: float = param(_DV.mature_bone_max, "Upper limit of mature bone "
                                    "(0.267 x 0.0375).", "octahedral shear strain, dimensionless",
                                    min=0.0, max=1.0, min_exclusive=True)
-    immature_bone_max: float = param(DEFAULT_PARAMS.immature_bone_max, "Upper limit of immature bone "
+    immature_bone_max: float = param(_DV.immature_bone_max, "Upper limit of immature bone "
                                      "(1 x 0.0375).", "octahedral shear strain, dimensionless",
                                      min=0.0, max=1.0, min_exclusive=True)
-    cartilage_max: float = param(DEFAULT_PARAMS.cartilage_max, "Upper limit of cartilage (3 x 0.0375); "
+    cartilage_max: float = param(_DV.cartilage_max, "Upper limit of cartilage (3 x 0.0375); "
                                  "above: fibrous.", "octahedral shear strain, dimensionless",
                                  min=0.0, max=1.0, min_exclusive=True)
 
