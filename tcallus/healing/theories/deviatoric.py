@@ -125,4 +125,4 @@ class DeviatoricConfig(Section):
                     "shear strain, dimensionless)")
 
     def params(self) -> DeviatoricParams:
-        return _deviatoric.DeviatoricParams(**{k: getattr(self, k) for k in self._ORDER})
+        return DeviatoricParams(**{k: getattr(self, k) for k in self._ORDER})
