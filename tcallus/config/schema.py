@@ -28,7 +28,7 @@ import tomli_w
 
 from tcallus.errors import InputError
 
-__all__ = ["ConfigError", "param", "subsection", "Section", "section_doc", "is_param",
+__all__ = ["ConfigError", "param", "subsection", "Section", "section_doc", "check_order", "is_param",
            "is_section", "show", "allowed_text", "suggest", "coerce", "toml_value"]
 
 
@@ -270,6 +270,21 @@ class Section:
 
     def _cross_check(self) -> None:
         pass
+
+
+def check_order(section: Any, names: tuple[str, ...], *, decreasing: bool, what: str,
+                unit: str) -> None:
+    """Raise :class:`ConfigError` unless the fields ``names`` of ``section``
+    strictly decrease (or increase); the message names the first key out of
+    order, the one before it, the order and ``unit``."""
+    p = section._prefix
+    rel, word = (" > ", "decrease") if decreasing else (" < ", "increase")
+    for first, second in zip(names[:-1], names[1:]):
+        a, b = getattr(section, first), getattr(section, second)
+        if not (b < a if decreasing else a < b):
+            raise ConfigError(f"{p}.{second} = {_show(b)}: must be {'<' if decreasing else '>'} "
+                              f"{p}.{first} = "
+                              f"{_show(a)} ({what} must {word}: {rel.join(names)}; {unit})")
 
 
 def section_doc(cls: type) -> str:

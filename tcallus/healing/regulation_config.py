@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from tcallus.config.registry import register_section
-from tcallus.config.schema import ConfigError, Section, param, show, suggest
+from tcallus.config.schema import ConfigError, Section, check_order, param, show, suggest
 from tcallus.healing.regulation import DEFAULT_PARAMS, PERM_MIXING, THEORIES, RegulationParams
 from tcallus.healing.theories import user as _user_rule
 
@@ -52,14 +52,8 @@ class PrendergastConfig(Section):
     _ORDER = ("fibrous_above", "cartilage_above", "immature_bone_above", "mature_bone_above")
 
     def _cross_check(self) -> None:
-        order = self._ORDER
-        for hi_name, lo_name in zip(order[:-1], order[1:]):
-            hi, lo = getattr(self, hi_name), getattr(self, lo_name)
-            if not lo < hi:
-                raise ConfigError(
-                    f"{self._prefix}.{lo_name} = {show(lo)}: must be < {self._prefix}.{hi_name} "
-                    f"= {show(hi)} (thresholds must decrease: {' > '.join(order)}; "
-                    "stimulus S, dimensionless)")
+        check_order(self, self._ORDER, decreasing=True, what="thresholds",
+                    unit="stimulus S, dimensionless")
 
     def thresholds(self) -> tuple[float, float, float, float]:
         """(fibrous_above, cartilage_above, immature_bone_above, mature_bone_above)."""

@@ -24,7 +24,7 @@ import numpy as np
 
 from .base import RuleResult, check_positive, five_bands
 from tcallus.config.registry import register_section
-from tcallus.config.schema import ConfigError, Section, param, show
+from tcallus.config.schema import Section, check_order, param
 
 _A = 0.0375
 
@@ -115,14 +115,8 @@ class DeviatoricConfig(Section):
     _ORDER = ("resorption_max", "mature_bone_max", "immature_bone_max", "cartilage_max")
 
     def _cross_check(self) -> None:
-        order = self._ORDER
-        for lo_name, hi_name in zip(order[:-1], order[1:]):
-            lo, hi = getattr(self, lo_name), getattr(self, hi_name)
-            if not lo < hi:
-                raise ConfigError(
-                    f"{self._prefix}.{hi_name} = {show(hi)}: must be > {self._prefix}.{lo_name} "
-                    f"= {show(lo)} (limits must increase: {' < '.join(order)}; octahedral "
-                    "shear strain, dimensionless)")
+        check_order(self, self._ORDER, decreasing=False, what="limits",
+                    unit="octahedral shear strain, dimensionless")
 
     def params(self) -> DeviatoricParams:
         return DeviatoricParams(**{k: getattr(self, k) for k in self._ORDER})
