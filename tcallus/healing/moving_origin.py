@@ -23,13 +23,13 @@ elements; with no callus left, no soft-tissue source remains.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from . import geometry as geo
 from .tissues import TissueCode
 
 CALLUS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
-_FACES = ndimage.generate_binary_structure(2, 1)
+#: 4-connectivity (face neighbours): scipy.ndimage.generate_binary_structure(2, 1)
+_FACES = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
 
 def last_codes(arrays) -> np.ndarray | None:
@@ -48,6 +48,8 @@ def soft_tissue_layer(region: np.ndarray, active: np.ndarray,
     ``region``: region codes (nr, nz); ``active``: the grid's active elements;
     ``codes``: the last tissue codes (flat or (nr, nz)) or None (no day yet).
     """
+    from scipy import ndimage  # here, not at import: the config loads this module
+
     callus = np.isin(region, CALLUS)
     resorbed = np.zeros_like(callus)
     if codes is not None:
