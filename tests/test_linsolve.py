@@ -1,4 +1,5 @@
-"""The matrix-level solver interface: the registry and StepSystem-level solves."""
+"""The matrix-level solver interface: the registry, StepSystem-level solves against scipy
+(SuperLU, refined), and jacobi-cg over a ramp, its iteration limits and warm start."""
 import logging
 
 import numpy as np
@@ -11,7 +12,8 @@ from tcallus.linsolve.base import LinearSolver, SolverError, StepSystem
 from tcallus.linsolve.registry import SOLVERS, config_options, make_solver, solver_from_config
 from tcallus.poro.assembly import PoroSystem
 from tcallus.poro.dofs import traction_load_vector
-from test_poro_solvers import DT, callus_case
+from tcallus.poro.ramp import PoroelasticModel, ramp_history
+from test_poro_assembly import DT, callus_case, small  # noqa: F401 (fixture)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +71,7 @@ def test_step_system_blocks_and_key(step):
     assert st.schur_mass().shape == (st.n_p,) and np.all(st.schur_mass() >= 0)
 
 
-@pytest.mark.parametrize("name,opts,rtol", [("direct", {}, 1e-10), ("taichi-ldlt", {}, 1e-10),
+@pytest.mark.parametrize("name,opts,rtol", [("taichi-ldlt", {}, 1e-10),
                                             ("mg-gmres", {"rtol": 1e-11}, 1e-7),
                                             ("jacobi-cg", {}, 1e-7), ("auto", {}, 1e-10)])
 def test_solvers_match_scipy_spsolve_on_the_step_system(step, name, opts, rtol):
@@ -131,3 +133,87 @@ def test_a_step_system_of_replaced_materials_refuses_its_lazy_parts():
         old.schur_mass()
     with pytest.raises(RuntimeError, match="materials were replaced"):
         old.matrix()
+
+
+# -- the direct and jacobi-cg solvers on the PoroSystem (was test_poro_solvers.py) --------------
+@pytest.fixture(scope="module")
+def ramp_direct(small):
+    cm, bc, mat, _, _ = small
+    t, f = ramp_history(500.0, 0.5, 3)
+    model = PoroelasticModel(cm.grid, bc, mat, solver="direct")
+    return t, f, model.run(t, f, record=lambda _, x: x.copy())
+
+
+def test_direct_equals_spsolve(small):
+    *_, system, rhs = small
+    s = make_solver("direct")
+    s.prepare(system, DT)
+    x = s.solve(rhs)
+    A = system.matrix(DT).tocsc()
+    # independent reference: scipy's SuperLU with its own COLAMD ordering and partial
+    # pivoting, plus two steps of iterative refinement. The system is ill-conditioned
+    # (stiffness and permeability contrasts); an unrefined spsolve differs from the
+    # refined one by ~4e-9 here (8e-7 at h = 0.5 mm) while tcallus's nested-dissection
+    # factorisation agrees with the refined reference to ~1e-11.
+    lu = spla.splu(A)
+    ref = lu.solve(rhs)
+    for _ in range(2):
+        ref = ref + lu.solve(rhs - A @ ref)
+    assert np.linalg.norm(x - ref) <= 1e-9 * np.linalg.norm(ref)
+    # residual of the assembled system
+    r = system.matrix(DT) @ x - rhs
+    assert np.linalg.norm(r) <= 1e-10 * np.linalg.norm(rhs)
+
+
+@pytest.mark.parametrize("fused", [True, False], ids=["fused-cpu", "unfused-gpu-style"])
+def test_jacobi_cg_matches_direct_over_a_ramp(small, ramp_direct, fused):
+    cm, bc, mat, _, _ = small
+    t, f, rd = ramp_direct
+    solver = make_solver("jacobi-cg", fused=fused)
+    model = PoroelasticModel(cm.grid, bc, mat, solver=solver)
+    rj = model.run(t, f, record=lambda _, x: x.copy())
+    assert solver._inner.fused is fused
+    for xd, xj in zip(rd.records, rj.records):
+        assert np.linalg.norm(xj - xd) <= 1e-6 * np.linalg.norm(xd)
+    assert all(i > 0 for i in rj.iterations)
+
+
+def test_jacobi_cg_tiny_inner_maxit_raises(small):
+    *_, system, rhs = small
+    s = make_solver("jacobi-cg", inner_maxit=5)
+    s.prepare(system, DT)
+    with pytest.raises(SolverError, match="did not converge"):
+        s.solve(rhs)
+
+
+def test_jacobi_cg_tiny_outer_maxit_raises(small):
+    *_, system, rhs = small
+    s = make_solver("jacobi-cg", maxit=2)
+    s.prepare(system, DT)
+    with pytest.raises(SolverError, match="Schur CG did not converge"):
+        s.solve(rhs)
+
+
+def test_jacobi_cg_warm_start_takes_fewer_iterations(small):
+    *_, system, rhs = small
+    s = make_solver("jacobi-cg")
+    s.prepare(system, DT)
+    x1 = s.solve(rhs)
+    cold = s.last_iterations
+    x2 = s.solve(rhs, x1)
+    warm = s.last_iterations
+    assert cold > 100
+    assert warm < cold / 10, (cold, warm)
+    assert np.linalg.norm(x2 - x1) <= 1e-8 * np.linalg.norm(x1)
+    # prepare() caches on (system, materials version, dt)
+    inner = s._inner
+    s.prepare(system, DT)
+    assert s._inner is inner
+
+
+def test_zero_rhs_gives_zero_solution(small):
+    *_, system, rhs = small
+    for name in ("direct", "jacobi-cg"):
+        s = make_solver(name)
+        s.prepare(system, DT)
+        assert np.all(s.solve(np.zeros_like(rhs)) == 0.0)

@@ -9,7 +9,7 @@ from tcallus.poro.assembly import ElementMaterials
 from tcallus.poro.formulation import Formulation, Residual
 from tcallus.poro.ramp import NewtonOptions, PoroelasticModel, ramp_history
 from tcallus.poro.small_strain import LinearSmallStrain
-from test_poro_solvers import callus_case
+from test_poro_assembly import callus_case
 
 TIMES, FORCES = ramp_history(500.0, 0.5, 4)
 

@@ -9,7 +9,7 @@ right-preconditioned, classical Gram-Schmidt with ``passes``, in the inner produ
 u.v + w2 p.q, i.e. the weights 1 and sqrt(w2) of the two blocks), on the rows of
 one flat f64 array ``V`` ((m + 4) rows of n: the Krylov basis v_0..v_m, then z, x and
 b) with the Hessenberg matrix and the rotations in ``Hs`` ((m + 1) x (m + 5)); tested
-against the numpy one (tests/test_poro_multigrid.py).
+against the numpy one (tests/test_linsolve_multigrid.py).
 
 :func:`fused_gmres` closes the algorithm over the operator's ``ti.func`` products,
 all called with the operator's storage ``(iv, fv, gv, W)`` first:

@@ -9,7 +9,7 @@ from tcallus.linsolve.direct.multifrontal import MultifrontalFactor, Symbolic
 from tcallus.linsolve.direct.solver import DirectSolver
 from tcallus.linsolve.direct.substitution import Substitution
 
-from test_poro_multifrontal import DT, callus_system
+from test_linsolve_multifrontal import DT, callus_system
 
 #: float32 has a unit round-off of 6e-8; measured error of the solve 8e-8 at L2
 SINGLE_RTOL = 1e-6
