@@ -108,3 +108,18 @@ def test_run_full_output_sets_output_full(monkeypatch, tmp_path):
         with pytest.raises(SystemExit):
             args.fn(args)
         assert seen["full"] is full
+
+
+def test_run_terminal_lines_are_one_fact_each(tmp_path):
+    """The end of ``tcallus run``: the IFS, the healing days, the folder and the wall time,
+    each on its own short line (no raw summary dict)."""
+    from tcallus.cli.run import summary_lines
+
+    s = {"status": "finished", "days_run": 40, "ifs_initial": 0.18, "ifs_final": 0.004,
+         "day_ifs_below_0.01": 35, "bridging_day": 40}
+    assert summary_lines(s, tmp_path, 63.2) == [
+        "IFS 0.1800 on day 0, 0.0040 on day 40", "healed: IFS < 0.01 on day 35, bridged on day 40",
+        f"run folder: {tmp_path}", "wall time 63 s"]
+    s.update(ifs_final=0.1, **{"day_ifs_below_0.01": None, "bridging_day": None})
+    assert summary_lines(s, tmp_path, 1)[1] == ("healed: not within 40 days (IFS never < 0.01, "
+                                                "not bridged)")

@@ -43,6 +43,7 @@ def add_parsers(sub) -> None:
 
 
 def cmd_run(args) -> int:
+    t0 = time.perf_counter()
     extra = []
     if args.origin:
         extra.append(f"model.origin={args.origin}")
@@ -82,12 +83,26 @@ def cmd_run(args) -> int:
 
         oc = run_to_folder(cfg, out, command_line=command_line(), quiet=args.quiet,
                            resume=bool(args.resume), allow_config_change=args.allow_config_change)
-    s = oc.summary
-    print(f"run folder: {out}")
-    fmt = lambda x: "-" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x))  # noqa: E731
-    print(f"days run {s['days_run']}, initial IFS {fmt(s['ifs_initial'])}, final IFS {fmt(s['ifs_final'])}, "
-          f"IFS < 0.01 on day {fmt(s['day_ifs_below_0.01'])}, bridging day {fmt(s['bridging_day'])}")
+    print("\n".join(summary_lines(oc.summary, out, time.perf_counter() - t0)))
     return 0
+
+
+def summary_lines(summary: dict, folder: Path, seconds: float) -> list[str]:
+    """The end of ``tcallus run`` on stdout: one short line per fact of ``summary``
+    (summary.json: the IFS, the healing days), the run folder and the wall time."""
+    days = summary["days_run"]
+    below, bridged = summary["day_ifs_below_0.01"], summary["bridging_day"]
+    if below is None and bridged is None:
+        healed = f"healed: not within {days} days (IFS never < 0.01, not bridged)"
+    else:
+        healed = "healed: " + ", ".join(
+            [f"IFS < 0.01 on day {below}" if below is not None else "IFS never < 0.01",
+             f"bridged on day {bridged}" if bridged is not None else "not bridged"])
+    lines = []
+    if summary["ifs_initial"] is not None:
+        lines.append(f"IFS {summary['ifs_initial']:.4f} on day 0, "
+                     f"{summary['ifs_final']:.4f} on day {days}")
+    return [*lines, healed, f"run folder: {folder}", f"wall time {seconds:.0f} s"]
 
 
 def cmd_reproduce(args) -> int:

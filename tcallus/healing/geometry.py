@@ -502,6 +502,6 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
         model.probes[name] = i * nz + j
         model.probe_points[name] = (float(pr), float(pz))
 
-    log.info("callus model level %d, h = %g mm: %d active elements (paper: %d)",
+    log.debug("callus model level %d, h = %g mm: %d active elements (paper: %d)",
              level, he, grid.n_active, PAPER_ELEMENTS)
     return model

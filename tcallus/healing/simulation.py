@@ -124,6 +124,8 @@ class HealingSimulation:
             geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
             far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
         gm = self.geometry
+        log.info("callus model level %d, h = %g mm: %d active elements (paper: %d)",
+                 gm.level, gm.h, gm.grid.n_active, geo.PAPER_ELEMENTS)
         self.grid = gm.grid
         self.region = gm.region
         self.regulated = np.isin(gm.region, REGULATED_REGIONS)

@@ -326,7 +326,8 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
             log.error("could not write %s/summary.json: %s", out, exc)
     if config.output.figures and rows:
         write_figures(out, sim, label)  # not reached after an interrupt (re-raised above)
-    log.info("run %s: %s", status, {k: v for k, v in summary.items() if k != "error"})
+    log.info("run %s after day %s", status, summary["days_run"])
+    log.debug("summary: %s", {k: v for k, v in summary.items() if k != "error"})
     return RunOutcome(folder=out, summary=summary, rows=rows, simulation=sim)
 
 
