@@ -75,3 +75,18 @@ def test_cli_compare(runs, tmp_path, capsys):
     assert "not a tcallus run folder" in capsys.readouterr().err
     with pytest.raises(CompareError):
         expand_run_dirs([tmp_path])
+
+
+def test_one_map_day_rule():
+    """plot, compare and reproduce choose map days by one rule: the wanted days that were
+    saved plus the last saved day, in order, thinned evenly to at most max_maps."""
+    from tcallus.plot.replot import choose_map_days
+
+    saved = [0, 1, 2, 4, 5, 7, 9]
+    assert choose_map_days(saved, (1, 5, 6, 30)) == [1, 5, 9]
+    assert choose_map_days(saved, ()) == [9]
+    assert choose_map_days(saved, (9, 1)) == [1, 9]
+    assert choose_map_days(saved) == saved  # no wanted days: every saved day
+    assert choose_map_days(saved, None, 3) == [0, 4, 9]
+    assert choose_map_days(saved, saved, 2) == [0, 9]
+    assert choose_map_days([], (1, 2)) == []

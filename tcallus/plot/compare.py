@@ -23,12 +23,11 @@ import json
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from ..io.writers import read_history, summarise
 from . import figures
-from .replot import fractions_of, load_day, saved_days
+from .replot import choose_map_days, fractions_of, load_day, saved_days
 
 #: config sections that never label a run (where and how it was written)
 IGNORED_SECTIONS = ("output", "runtime")
@@ -165,21 +164,12 @@ def write_table(rows: Sequence[Mapping], out: Path) -> tuple[Path, Path]:
 def choose_days(folders: Sequence[Path], configs: Sequence[Mapping], days=None,
                 max_days: int = 5) -> list[int]:
     """Map days: ``days`` if given, else the first run's ``output.map_days`` saved in
-    every run plus the last day they all saved (at most ``max_days``, evenly spread)."""
-    common = set.intersection(*(set(saved_days(f)) for f in folders))
+    every run plus the last day they all saved (at most ``max_days``, evenly spread:
+    :func:`~tcallus.plot.replot.choose_map_days`)."""
     if days is not None:
         return sorted(int(d) for d in days)
-    if not common:
-        return []
-    wanted = [d for d in (configs[0].get("output.map_days") or ()) if d in common]
-    last = max(common)
-    if last not in wanted:
-        wanted.append(last)
-    wanted = sorted(set(wanted))
-    if len(wanted) > max_days:
-        idx = np.unique(np.linspace(0, len(wanted) - 1, max_days).round().astype(int))
-        wanted = [wanted[i] for i in idx]
-    return wanted
+    common = set.intersection(*(set(saved_days(f)) for f in folders))
+    return choose_map_days(common, configs[0].get("output.map_days") or (), max_days)
 
 
 def plot_map_grid(folders: Sequence[Path], labels: Sequence[str], days: Sequence[int], path,

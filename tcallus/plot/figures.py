@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from ..healing import geometry as geo
-from ..healing.regulation import FRACTION_NAMES
+from ..healing.materials import FRACTION_NAMES
 
 TISSUE_COLOURS = {
     "granulation": "#f2c6c2",

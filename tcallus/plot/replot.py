@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..healing.regulation import FRACTION_NAMES
+from ..healing.materials import FRACTION_NAMES
 from ..io.writers import read_history
 from . import figures
 
@@ -27,6 +27,22 @@ def load_day(folder: Path, day: int) -> dict:
         raise FileNotFoundError(f"{f}: no saved fields for day {day}")
     with np.load(f) as z:
         return {k: z[k] for k in z.files}
+
+
+def choose_map_days(saved, wanted=None, max_maps: int | None = None) -> list[int]:
+    """The days of a run's tissue maps, the one rule of ``tcallus plot``, ``compare`` and
+    ``reproduce``: the ``wanted`` days (e.g. ``output.map_days``) among the ``saved``
+    ones plus the last saved day, in order; ``wanted`` None: every saved day. More than
+    ``max_maps`` (None: no limit): ``max_maps`` of them, evenly spread (first and last
+    kept)."""
+    saved = sorted(set(int(d) for d in saved))
+    if not saved:
+        return []
+    days = saved if wanted is None else sorted((set(wanted) & set(saved)) | {saved[-1]})
+    if max_maps is not None and len(days) > max_maps:
+        idx = np.unique(np.linspace(0, len(days) - 1, max_maps).round().astype(int))
+        days = [days[i] for i in idx]
+    return days
 
 
 def saved_days(folder: Path) -> list[int]:
@@ -72,13 +88,9 @@ def replot(folder: Path, map_days=None, max_maps: int = 8, title: str | None = N
         raise FileNotFoundError(f"{folder}/fields: no saved day_*.npz fields")
     settings = run_settings(folder)
     title = title or settings["origin"] or folder.name
-    if map_days is None and settings["map_days"] is not None:
-        map_days = [d for d in settings["map_days"] if d in days]
-        if days[-1] not in map_days:
-            map_days.append(days[-1])
-    if map_days is None:
-        idx = np.unique(np.linspace(0, len(days) - 1, min(max_maps, len(days))).round().astype(int))
-        map_days = [days[i] for i in idx]
+    if map_days is None:  # the run's output.map_days, all of them; without: max_maps days
+        wanted = settings["map_days"]
+        map_days = choose_map_days(days, wanted, None if wanted is not None else max_maps)
     grid = load_day(folder, days[-1])
     if z_max is None and settings["z_max"]:
         z_max = min(float(grid["z_nodes"][-1]), settings["z_max"])

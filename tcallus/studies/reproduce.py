@@ -29,10 +29,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..healing.cells import ORIGINS as SCENARIOS  # the paper's five scenarios: one per origin
-from ..healing.regulation import FRACTION_NAMES
+from ..healing.materials import FRACTION_NAMES
 from ..io.writers import read_history
 from ..plot import figures
-from ..plot.replot import saved_days
+from ..plot.replot import choose_map_days, saved_days
 
 log = logging.getLogger(__name__)
 
@@ -137,8 +137,7 @@ def format_table(result: dict) -> str:
 
 def _maps(folder: Path, map_days) -> list[tuple[int, dict, dict]]:
     """(day, fractions, grid arrays) of the saved map days and the last day."""
-    days = saved_days(folder)
-    want = sorted((set(map_days) & set(days)) | ({days[-1]} if days else set()))
+    want = choose_map_days(saved_days(folder), map_days)
     out = []
     for d in want:
         with np.load(folder / "fields" / f"day_{d:04d}.npz") as z:
