@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from tcallus.healing.regulation import FRACTION_NAMES  # noqa: E402
+from tcallus.healing.materials import FRACTION_NAMES  # noqa: E402
 from tcallus.io.writers import read_history  # noqa: E402
 from tcallus.plot import figures  # noqa: E402
 from tcallus.studies.reproduce import PAPER  # noqa: E402

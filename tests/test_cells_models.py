@@ -9,11 +9,11 @@ import pytest
 
 from tcallus.config import Config, ConfigError, load_config
 from tcallus.healing import geometry as geo
-from tcallus.healing import preflight
+from tcallus.io import preflight
 from tcallus.healing.cells import DiffusionCells, make_cell_model
 from tcallus.healing.moving_origin import origin_source, soft_tissue_layer
 from tcallus.healing.proliferation import ProliferationCells
-from tcallus.healing.regulation import FRACTION_NAMES
+from tcallus.healing.materials import FRACTION_NAMES
 from tcallus.healing.simulation import HealingSimulation
 from tcallus.healing.tissues import TissueCode
 from tcallus.io.checkpoint import checkpoint_arrays, load_checkpoint, write_checkpoint

@@ -123,3 +123,19 @@ def test_run_terminal_lines_are_one_fact_each(tmp_path):
     s.update(ifs_final=0.1, **{"day_ifs_below_0.01": None, "bridging_day": None})
     assert summary_lines(s, tmp_path, 1)[1] == ("healed: not within 40 days (IFS never < 0.01, "
                                                 "not bridged)")
+
+
+def test_cells_study_is_a_subcommand(tmp_path, capsys):
+    """``tcallus cells-study OUT --table-only``: the table of run folders already in OUT."""
+    import tcallus.cli as tcli
+    from tcallus.healing.cells import ORIGINS
+
+    for origin in ORIGINS:
+        d = tmp_path / "diffusion" / origin
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(
+            {"ifs_initial": 0.2, "day_ifs_below_0.01": 30, "bridging_day": 35, "days_run": 40}))
+    assert tcli.main(["cells-study", str(tmp_path), "--table-only", "--models", "diffusion"]) == 0
+    rows = json.loads((tmp_path / "cells_study.json").read_text())
+    assert [r["origin"] for r in rows] == list(ORIGINS)
+    assert "| diffusion | soft_tissue | 0.200 | 30 | 35 |" in capsys.readouterr().out

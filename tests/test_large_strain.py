@@ -276,7 +276,7 @@ def test_bad_mechanics_value_stops_before_any_computation(tmp_path):
 def test_preflight_predicts_the_large_strain_cost():
     from tcallus.config import load_config
     from tcallus.errors import InputError
-    from tcallus.healing import preflight
+    from tcallus.io import preflight
 
     small = preflight.predict(load_config(None, []))
     large = preflight.predict(load_config(None, ["mechanics.kinematics=large"]))

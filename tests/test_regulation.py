@@ -1,9 +1,11 @@
-"""Mechano-regulation bands, rule of mixtures, temporal smoothing, tissue fractions."""
+"""Mechano-regulation bands; the rule of mixtures, temporal smoothing and tissue fractions
+(healing.materials)."""
 import dataclasses
 
 import numpy as np
 import pytest
 
+from tcallus.healing import materials as mt
 from tcallus.healing import regulation as rg
 from tcallus.healing.tissues import (CODE_DTYPE, DIFFERENTIATED_CODES, GRANULATION, TISSUES,
                                      TissueCode, tissue)
@@ -92,38 +94,38 @@ def test_bad_params_name_the_field(field, value, match):
 # --------------------------------------------------------------------------
 def test_mix_endpoints_linearity_and_log():
     f = np.linspace(0.0, 1.0, 11)
-    m = rg.mix(1.0, 1000.0, f)
+    m = mt.mix(1.0, 1000.0, f)
     assert m[0] == 1.0 and m[-1] == 1000.0
     np.testing.assert_allclose(np.diff(m, 2), 0.0, atol=1e-10)  # linear in f
-    assert rg.mix(1.0, 1000.0, 0.3) == pytest.approx(0.7 + 300.0)
-    lg = rg.mix(1e-2, 1e2, f, mode="log")
+    assert mt.mix(1.0, 1000.0, 0.3) == pytest.approx(0.7 + 300.0)
+    lg = mt.mix(1e-2, 1e2, f, mode="log")
     np.testing.assert_allclose(lg[[0, 5, -1]], [1e-2, 1.0, 1e2], rtol=1e-12)
     np.testing.assert_allclose(np.diff(np.log(lg), 2), 0.0, atol=1e-12)  # log-linear
-    assert rg.mix(2.0, 4.0, 1.0 + 1e-12) == 4.0  # round-off above 1 clipped
+    assert mt.mix(2.0, 4.0, 1.0 + 1e-12) == 4.0  # round-off above 1 clipped
     with pytest.raises(ValueError, match="n_over_nmax"):
-        rg.mix(1.0, 2.0, 1.1)
+        mt.mix(1.0, 2.0, 1.1)
     with pytest.raises(ValueError, match="mode"):
-        rg.mix(1.0, 2.0, 0.5, mode="cubic")
+        mt.mix(1.0, 2.0, 0.5, mode="cubic")
 
 
 def test_mixed_properties():
     bone = TISSUES["mature_bone"]
     kb = bone.permeability_mm4
-    E, nu, k = rg.mixed_properties(bone.E, bone.nu, kb, np.array([0.0, 0.5, 1.0]))
+    E, nu, k = mt.mixed_properties(bone.E, bone.nu, kb, np.array([0.0, 0.5, 1.0]))
     np.testing.assert_allclose(E, [1.0, 3000.5, 6000.0])
     np.testing.assert_allclose(nu, [0.17, 0.235, 0.30])
     np.testing.assert_allclose(k, [1e-2, 0.5 * (1e-2 + 0.37), 0.37])  # mm^4/(N s)
-    _, _, klog = rg.mixed_properties(bone.E, bone.nu, kb, 0.5, perm_mixing="log")
+    _, _, klog = mt.mixed_properties(bone.E, bone.nu, kb, 0.5, perm_mixing="log")
     assert klog == pytest.approx(np.sqrt(1e-2 * 0.37))
     with pytest.raises(ValueError, match="perm_mixing"):
-        rg.mixed_properties(1.0, 0.2, 1.0, 0.5, perm_mixing="harmonic")
+        mt.mixed_properties(1.0, 0.2, 1.0, 0.5, perm_mixing="harmonic")
 
 
 # --------------------------------------------------------------------------
 # temporal smoothing and fractions
 # --------------------------------------------------------------------------
 def test_history_window_mean_before_and_after_ten_days():
-    h = rg.TissueHistory(3, window_days=10)
+    h = mt.TissueHistory(3, window_days=10)
     E0, nu0, k0 = h.mean_properties()  # nothing recorded yet: granulation
     np.testing.assert_allclose(E0, 1.0)
     np.testing.assert_allclose(nu0, 0.17)
@@ -153,8 +155,8 @@ def test_history_window_mean_before_and_after_ten_days():
 def test_history_mixed_window_exact_mean():
     rng = np.random.default_rng(5)
     days = rng.choice([int(c) for c in DIFFERENTIATED_CODES], size=(23, 50))
-    h = rg.TissueHistory(50)
-    E_tab, nu_tab, k_tab = rg.property_table()
+    h = mt.TissueHistory(50)
+    E_tab, nu_tab, k_tab = mt.property_table()
     for d in days:
         h.push(d)
     np.testing.assert_allclose(h.mean_properties()[0], E_tab[days[-10:]].mean(0), rtol=1e-14)
@@ -162,15 +164,15 @@ def test_history_mixed_window_exact_mean():
 
 
 def test_resorption_property_set_is_configurable():
-    E, nu, k = rg.property_table()
+    E, nu, k = mt.property_table()
     assert (E[T.RESORPTION], nu[T.RESORPTION]) == (GRANULATION.E, GRANULATION.nu)
-    E, _, k = rg.property_table(resorbed_as="marrow")
+    E, _, k = mt.property_table(resorbed_as="marrow")
     assert E[T.RESORPTION] == TISSUES["marrow"].E
-    h = rg.TissueHistory(2, resorbed_as="marrow")
+    h = mt.TissueHistory(2, resorbed_as="marrow")
     h.push(np.array([T.RESORPTION, T.RESORPTION]))
     np.testing.assert_allclose(h.mean_properties()[0], 2.0)
     with pytest.raises(ValueError, match="resorbed_as"):
-        rg.TissueHistory(2, resorbed_as="bone")
+        mt.TissueHistory(2, resorbed_as="bone")
     with pytest.raises(ValueError, match="differentiated tissue codes"):
         h.push(np.array([T.GRANULATION, T.FIBROUS]))
     with pytest.raises(ValueError, match="shape"):
@@ -178,32 +180,40 @@ def test_resorption_property_set_is_configurable():
 
 
 def test_history_with_custom_table():
-    E, nu, k = (a.copy() for a in rg.property_table())
+    E, nu, k = (a.copy() for a in mt.property_table())
     E[T.GRANULATION], E[T.CARTILAGE] = 0.5, 15.0
-    h = rg.TissueHistory(2, table=(E, nu, k))
+    h = mt.TissueHistory(2, table=(E, nu, k))
     np.testing.assert_allclose(h.mean_properties()[0], 0.5)  # empty: granulation row
     h.push(np.array([T.CARTILAGE, T.FIBROUS]))
     np.testing.assert_allclose(h.mean_properties()[0], [15.0, 2.0])
     with pytest.raises(ValueError, match="table"):
-        rg.TissueHistory(2, table=(E[:3], nu, k))
+        mt.TissueHistory(2, table=(E[:3], nu, k))
 
 
 def test_tissue_fractions_sum_to_one():
     rng = np.random.default_rng(6)
-    h = rg.TissueHistory(40)
+    h = mt.TissueHistory(40)
     f = rng.random(40)
     fr = h.tissue_fractions(f)
     np.testing.assert_allclose(fr["granulation"], 1.0)
     for day in range(13):
         h.push(rng.choice([int(c) for c in DIFFERENTIATED_CODES], size=40))
         fr = h.tissue_fractions(f)
-        assert tuple(fr) == rg.FRACTION_NAMES
+        assert tuple(fr) == mt.FRACTION_NAMES
         np.testing.assert_allclose(sum(fr.values()), 1.0, rtol=0, atol=1e-14)
         assert all(np.all(v >= 0) for v in fr.values())
     np.testing.assert_allclose(fr["granulation"], 1.0 - f)
-    h2 = rg.TissueHistory(1)
+    h2 = mt.TissueHistory(1)
     for c in (T.FIBROUS, T.FIBROUS, T.CARTILAGE, T.RESORPTION):
         h2.push(np.array([c]))
     fr = h2.tissue_fractions(0.8)
     assert fr["fibrous"][0] == pytest.approx(0.4) and fr["cartilage"][0] == pytest.approx(0.2)
     assert fr["resorbed"][0] == pytest.approx(0.2) and fr["granulation"][0] == pytest.approx(0.2)
+
+
+def test_materials_names_still_importable_from_regulation():
+    """The rule of mixtures and the tissue history moved to healing.materials; the old
+    names stay importable from healing.regulation for one release."""
+    for name in ("mix", "mixed_properties", "property_table", "TissueHistory",
+                 "FRACTION_NAMES", "PERM_MIXING"):
+        assert getattr(rg, name) is getattr(mt, name)

@@ -187,7 +187,7 @@ def test_absurd_diffusion_stops_within_seconds_naming_the_key(tmp_path):
 
 def test_predictions_follow_the_grid_and_refuse_memory_and_disk(monkeypatch, tmp_path):
     from tcallus.config import load_config
-    from tcallus.healing import preflight
+    from tcallus.io import preflight
 
     cfg = load_config(None, ["model.origin=soft_tissue"])
     p0 = preflight.predict(cfg)
@@ -280,7 +280,7 @@ def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path, backend):
 
 def test_predicted_compute_time_is_checked_against_runtime_max_hours():
     from tcallus.config import load_config
-    from tcallus.healing import preflight
+    from tcallus.io import preflight
 
     cfg = load_config(None, ["model.origin=soft_tissue", "solver.name=jacobi-cg",
                              "loading.ramp_steps=1000"])

@@ -9,7 +9,7 @@ from tcallus.healing import regulation as rg
 from tcallus.healing.simulation import HealingSimulation
 from tcallus.healing.stimuli import UNITS, mechanical_stimuli
 from tcallus.healing.theories import carter, claes_heigele as ch, deviatoric
-from tcallus.healing.tissues import TissueCode as T
+from tcallus.healing.tissues import DIFFERENTIATED_CODES, TissueCode as T
 
 COARSE = {"model.element_size": 2.0, "model.origin": "all"}
 
@@ -147,7 +147,7 @@ def test_every_theory_runs_the_paper_model(day1_maps):
     maps, _ = day1_maps
     for theory, m in maps.items():
         callus = m[m >= 0]
-        assert set(np.unique(callus)) <= {int(c) for c in rg.DIFFERENTIATED_CODES}, theory
+        assert set(np.unique(callus)) <= {int(c) for c in DIFFERENTIATED_CODES}, theory
 
 
 def test_rules_give_different_tissue_maps_on_the_same_day(day1_maps):
@@ -217,5 +217,5 @@ def test_theory_sections_fuzzed(seed):
         sim = HealingSimulation(cfg)
         r = sim.advance(sim.initial_state())
         codes = r.fields["tissue_code"][sim.regulated]
-        assert set(np.unique(codes)) <= {int(c) for c in rg.DIFFERENTIATED_CODES}
+        assert set(np.unique(codes)) <= {int(c) for c in DIFFERENTIATED_CODES}
         assert np.isfinite(r.ifs)

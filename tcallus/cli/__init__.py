@@ -1,9 +1,9 @@
-"""Command-line interface: ``tcallus run | reproduce | verify | config | plot | sweep | compare``.
+"""Command-line interface: ``tcallus run | reproduce | verify | config | plot | sweep | compare | cells-study``.
 
 One module per subcommand group, each registering its parsers:
 :mod:`~tcallus.cli.run` (run, reproduce), :mod:`~tcallus.cli.verify`,
 :mod:`~tcallus.cli.config` (config, plot), :mod:`~tcallus.cli.sweep`,
-:mod:`~tcallus.cli.compare`; the
+:mod:`~tcallus.cli.compare`, :mod:`~tcallus.cli.studies` (cells-study); the
 shared flags, logging and exit codes are in :mod:`~tcallus.cli.common`.
 Every subcommand that computes takes ``--arch`` and ``--threads`` (Taichi
 backend); only this package calls :func:`tcallus.runtime.init`.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from . import compare, config, run, sweep, verify
+from . import compare, config, run, studies, sweep, verify
 from .common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, run_handler
 
 __all__ = ["EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "build_parser", "main"]
@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     config.add_parsers(sub)
     sweep.add_parsers(sub)
     compare.add_parsers(sub)
+    studies.add_parsers(sub)
     return ap
 
 

@@ -15,11 +15,15 @@
 - :mod:`tcallus.healing.stimuli`: the day's element stimuli by name and unit.
 - :mod:`tcallus.healing.regulation`: the regulation-rule seam
   (regulation.theory), the Prendergast (1997) rule S = gamma/a + v/b and its
-  bands, the rule of mixtures (paper eq. 2), the 10-day temporal smoothing and
-  the tissue fractions.
+  bands.
+- :mod:`tcallus.healing.materials`: the rule of mixtures (paper eq. 2), the
+  10-day temporal smoothing (the tissue history) and the tissue fractions.
+- :mod:`tcallus.healing.measures`: IFS, bridging and the equilibrium test;
+  :mod:`tcallus.healing.history_row`: a day's history.csv row.
 - :mod:`tcallus.healing.simulation`: the daily loop (biology, materials,
   mechanics, stimuli, rule) and its state of named arrays.
-- :mod:`tcallus.healing.preflight`: a run's cost predicted and refused before day 0.
+
+The predicted cost of a run, checked before day 0, is :mod:`tcallus.io.preflight`.
 
 Nothing here writes a file: run folders, writers and the checkpoint are in
 :mod:`tcallus.io`, figures in :mod:`tcallus.plot`.

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import geometry as geo
 from .moving_origin import last_codes, origin_source
-from .regulation import FRACTION_NAMES
+from .materials import FRACTION_NAMES
 from .tissues import TissueCode
 
 CALLUS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable, Protocol
 
 import numpy as np
-from scipy import ndimage
 
 from ..linsolve.base import SolverError
 from ..linsolve.registry import solver_from_config
@@ -41,27 +40,20 @@ from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
 from . import geometry as geo
 from .cells import CellModel, make_cell_model
-from .regulation import FRACTION_NAMES, RegulationRule, TissueHistory, mix, rule_from_config
+from . import measures
+from .history_row import REPORT_REGIONS, history_row, region_fractions
+from .materials import FRACTION_CODES, REGULATED_REGIONS, TissueHistory, element_materials
+from .regulation import RegulationRule, rule_from_config
 from .stimuli import Stimuli, check_provided, mechanical_stimuli
 from .tissues import TissueCode, property_arrays
 
 log = logging.getLogger(__name__)
 
-#: tissue fraction name -> the tissue code whose properties it mixes in
-FRACTION_CODES = dict(zip(FRACTION_NAMES, (int(TissueCode.GRANULATION), int(TissueCode.FIBROUS),
-                                           int(TissueCode.CARTILAGE),
-                                           int(TissueCode.IMMATURE_BONE),
-                                           int(TissueCode.MATURE_BONE),
-                                           int(TissueCode.RESORPTION))))
+# REGULATED_REGIONS, FRACTION_CODES (healing.materials) and REPORT_REGIONS
+# (healing.history_row) are re-exported here for one release
+__all__ = ["FRACTION_CODES", "REGULATED_REGIONS", "REPORT_REGIONS", "DayResult",
+           "HealingSimulation", "HealingState", "Observer", "SimulationError"]
 
-REGULATED_REGIONS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
-#: regions reported in the history (name -> region codes)
-REPORT_REGIONS = {
-    "gap": (geo.GAP,),
-    "internal": (geo.INTERNAL_CALLUS,),
-    "external": (geo.EXTERNAL_CALLUS,),
-    "callus": REGULATED_REGIONS,
-}
 #: prefix of the tissue history's arrays in :attr:`HealingState.arrays`
 HISTORY_PREFIX = "history."
 #: prefix of the formulation's day-to-day memory (large strain's Newton predictor)
@@ -207,12 +199,7 @@ class HealingSimulation:
             self._biology(state, 1.0)
         f = self.cells.cell_fraction(state.arrays)
         mats = self._materials(state, f)
-        memory = self._memory(state)
-        if memory is not None:  # the predictor starts from the state (exact on a resume)
-            self.poro.formulation.load_memory(self._ramp_keys(), memory)
-        res = self._mechanics(day, mats)
-        if memory is not None:
-            self.poro.formulation.save_memory(self._ramp_keys(), memory)
+        res = self._mechanics(day, mats, state)
         t_fe = time.perf_counter() - t0
         st = self._stimuli(day, res.x)
         codes, rule_fields = self._regulate(day, st, state)
@@ -229,51 +216,30 @@ class HealingSimulation:
         state.arrays.update(new)
 
     def _materials(self, state: HealingState, f: np.ndarray | None = None) -> ElementMaterials:
-        """Element properties: fixed tissues by region, rule of mixtures in the callus
+        """Element properties (:func:`~tcallus.healing.materials.element_materials`)
         with the cell fraction ``f`` (default: the cell model's)."""
-        E, nu, k, phi = self.table
-        reg = self.region
-        base = np.full(reg.shape, int(TissueCode.GRANULATION))
-        base[reg == geo.CORTEX] = int(TissueCode.CORTICAL_BONE)
-        base[reg == geo.MARROW] = int(TissueCode.MARROW)
-        Ee, nue, ke, phie = E[base], nu[base], k[base], phi[base]
         if f is None:
             f = self.cells.cell_fraction(state.arrays)
-        mode = self.config.regulation.permeability_mixing
-        if hasattr(self.cells, "tissue_fractions"):  # tissues follow the model's own cells
-            Em, num, km = self._mix_fractions(self.cells.tissue_fractions(state.arrays), mode)
-            R = self.regulated
-            return ElementMaterials(E=np.where(R, Em, Ee), nu=np.where(R, num, nue),
-                                    perm=np.where(R, km, ke), porosity=phie)
-        Et, nut, kt = (a.reshape(reg.shape) for a in state.history.mean_properties(mode))
-        g = int(TissueCode.GRANULATION)
-        R = self.regulated
-        Ee = np.where(R, mix(E[g], Et, f), Ee)
-        nue = np.where(R, mix(nu[g], nut, f), nue)
-        ke = np.where(R, mix(k[g], kt, f, mode), ke)
-        return ElementMaterials(E=Ee, nu=nue, perm=ke, porosity=phie)
+        own = (self.cells.tissue_fractions(state.arrays)  # tissues follow the model's cells
+               if hasattr(self.cells, "tissue_fractions") else None)
+        return ElementMaterials(**element_materials(
+            self.table, self.region, self.regulated, f, state.history,
+            self.config.regulation.permeability_mixing, own))
 
-    def _mix_fractions(self, fr: dict, mode: str):
-        """Rule of mixtures over tissue volume fractions ``fr`` (FRACTION_NAMES -> array):
-        E and nu linear, k linear or log-linear (``mode``); the tissues' table values."""
-        E, nu, k, _ = self.table
-        Em = np.zeros(self.region.shape)
-        num = np.zeros(self.region.shape)
-        km = np.zeros(self.region.shape)
-        for name, code in FRACTION_CODES.items():
-            w = fr[name]
-            Em += w * E[code]
-            num += w * nu[code]
-            km += w * (np.log(k[code]) if mode == "log" else k[code])
-        return Em, num, (np.exp(km) if mode == "log" else km)
-
-    def _mechanics(self, day: int, mats: ElementMaterials):
-        """The poroelastic ramp with ``mats``; its result (solution at peak load ``x``)."""
+    def _mechanics(self, day: int, mats: ElementMaterials, state: HealingState):
+        """The poroelastic ramp with ``mats``; its result (solution at peak load ``x``).
+        Large strain's predictor starts from the state's memory (exact on a resume)."""
+        memory = self._memory(state)
+        if memory is not None:
+            self.poro.formulation.load_memory(self._ramp_keys(), memory)
         self.poro.set_materials(mats)
         try:
-            return self.poro.run(self.times, self.forces)
+            res = self.poro.run(self.times, self.forces)
         except SolverError as exc:
             raise SimulationError(f"day {day}: poroelastic solve failed: {exc}") from exc
+        if memory is not None:
+            self.poro.formulation.save_memory(self._ramp_keys(), memory)
+        return res
 
     def _stimuli(self, day: int, x: np.ndarray) -> Stimuli:
         """The element stimuli of the solution at peak load, checked finite."""
@@ -312,17 +278,17 @@ class HealingSimulation:
         """IFS, tissue fractions, bridging, the history row and the day's fields."""
         day = state.day
         ur, uz, p = self.poro.nodal(res.x)
-        ifs = -self.geometry.interfragmentary_strain(uz)
+        ifs = measures.interfragmentary_strain(self.geometry, uz)
         if hasattr(self.cells, "tissue_fractions"):  # tissues follow the model's own cells
             fr = self.cells.tissue_fractions(state.arrays)
         else:
             fr = state.history.tissue_fractions(f.ravel())
-        fr = {k: np.where(self.regulated, v.reshape(self.region.shape), 0.0) for k, v in fr.items()}
-        row = self._history_row(day, ifs, fr, st, rule_fields, f, res, time.perf_counter() - t0,
-                                t_fe)
+        fr = measures.callus_fractions(fr, self.regulated)
+        row = history_row(self.geometry, self.volumes, day=day, ifs=ifs, fractions=fr,
+                          stimuli=st, rule_fields=rule_fields, f=f, result=res,
+                          seconds=time.perf_counter() - t0, seconds_fe=t_fe)
         state.ifs_log.append(ifs)
-        state.fraction_log.append(np.array([row[f"{r}_{t}"] for r in REPORT_REGIONS
-                                            for t in FRACTION_NAMES]))
+        state.fraction_log.append(region_fractions(row))
         if state.bridged_day is None and self.bridged(fr):
             state.bridged_day = day
         row["bridged"] = int(state.bridged_day is not None)
@@ -369,59 +335,17 @@ class HealingSimulation:
                 f"= {limit:g}: strain explosion, the {model} there (check tissue moduli and the "
                 "load)")
 
-    def _history_row(self, day, ifs, fr, st, rule_fields, f, res, seconds, t_fe) -> dict:
-        row = {"day": day, "ifs": ifs}
-        gamma, vel = st["octahedral_shear_strain"], st["fluid_velocity_um_s"]
-        S = rule_fields.get("stimulus")
-        V = self.volumes
-        for rname, codes in REPORT_REGIONS.items():
-            m = np.isin(self.region, codes)
-            w = V[m] / V[m].sum()
-            for t in FRACTION_NAMES:
-                row[f"{rname}_{t}"] = float(np.sum(fr[t][m] * w))
-            row[f"{rname}_gamma_mean"] = float(np.sum(gamma[m] * w))
-            row[f"{rname}_gamma_max"] = float(gamma[m].max())
-            row[f"{rname}_velocity_mean_um_s"] = float(np.sum(vel[m] * w))
-            row[f"{rname}_velocity_max_um_s"] = float(vel[m].max())
-        for pname, e in self.geometry.probes.items():
-            row[f"probe_{pname}_gamma"] = float(gamma.ravel()[e])
-            row[f"probe_{pname}_velocity_um_s"] = float(vel.ravel()[e])
-            if S is not None:
-                row[f"probe_{pname}_stimulus"] = float(S.ravel()[e])
-        dom = self.geometry.cell_domain  # mean cell fraction n/n_max where cells live
-        row["cells_mean"] = float(np.sum(f[dom] * V[dom]) / V[dom].sum())
-        row["solver_iterations"] = int(np.sum(res.iterations))
-        row["newton_iterations"] = int(np.sum(res.newton_iterations))
-        row["seconds_fe"] = t_fe
-        row["seconds"] = seconds
-        return row
-
-    # healing measures --------------------------------------------------------
+    # healing measures (tcallus.healing.measures) --------------------------------
     def bridged(self, fr: dict) -> bool:
-        """A connected path of bone elements joins the cortex to the fracture plane.
-
-        Bone element: immature + mature bone fraction >= 0.5. Path: 4-connected
-        through bone callus elements, starting next to the cortex and reaching
-        the symmetry plane z = 0 (first row of elements).
-        """
-        bone = self.regulated & ((fr["immature_bone"] + fr["mature_bone"]) >= 0.5)
-        lab, nlab = ndimage.label(bone | (self.region == geo.CORTEX))
-        if nlab == 0:
-            return False
-        cortex_labels = set(np.unique(lab[self.region == geo.CORTEX])) - {0}
-        bottom_labels = set(np.unique(lab[:, 0][bone[:, 0]])) - {0}
-        return bool(cortex_labels & bottom_labels)
+        """A connected path of bone elements joins the cortex to the fracture plane
+        (:func:`~tcallus.healing.measures.bridged`)."""
+        return measures.bridged(fr, self.regulated, self.region)
 
     def settled(self, state: HealingState) -> bool:
-        """IFS and region tissue fractions changed less than the tolerances
-        over the last ``window_days`` days (and day >= min_days)."""
-        eq = self.config.equilibrium
-        w = eq.window_days
-        if not eq.enabled or state.day < max(eq.min_days, w) or len(state.ifs_log) <= w:
-            return False
-        ifs = np.asarray(state.ifs_log[-(w + 1):])
-        fr = np.asarray(state.fraction_log[-(w + 1):])
-        return bool(np.ptp(ifs) <= eq.ifs_tol and np.max(np.ptp(fr, axis=0)) <= eq.fraction_tol)
+        """IFS and region tissue fractions settled (:func:`~tcallus.healing.measures.settled`
+        with the ``[equilibrium]`` section)."""
+        return measures.settled(state.day, state.ifs_log, state.fraction_log,
+                                self.config.equilibrium)
 
     # the loop ------------------------------------------------------------------
     def run(self, observers: Iterable[Observer] = (), state: HealingState | None = None,

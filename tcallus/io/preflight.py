@@ -38,8 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from . import geometry as geo
-from .diffusion import stable_dt
+from ..healing import geometry as geo
+from ..healing.diffusion import stable_dt
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +146,7 @@ def cell_substeps_per_day(config, grid) -> tuple[int, float]:
     sweeps count the growth factor's substeps too; lineages sweep ~3x per
     substep (origin, diffusion, reaction). Sweeps are what the time estimate uses.
     """
-    from .reaction_diffusion import growth_substeps, n_substeps
+    from ..healing.reaction_diffusion import growth_substeps, n_substeps
 
     c = config.cells
     D = float(config.diffusion_coefficient())

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, signal_of
-from ..healing.preflight import check_run
+from .preflight import check_run
 from ..healing.simulation import HealingSimulation
 from ..runtime import cpu_threads, current_arch, requested_arch
 from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint

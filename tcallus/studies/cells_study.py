@@ -6,11 +6,11 @@ the day IFS < 0.01, the bridging day, and the share of callus elements whose
 tissue class (the largest tissue fraction of the element) matches the
 diffusion-only run on days 5, 10 and 20 (the paper's expectation that
 proliferation "would not change the patterns fundamentally"). Written to
-``OUT/cells_study.json``; ``python -m tcallus.studies.cells_study OUT [--set k=v ...]``.
+``OUT/cells_study.json`` by :func:`run_study`; its command line is
+``tcallus cells-study OUT [--set k=v ...]`` (:mod:`tcallus.cli.studies`).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 from pathlib import Path
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..healing.cells import ORIGINS
-from ..healing.regulation import FRACTION_NAMES
+from ..healing.materials import FRACTION_NAMES
 
 log = logging.getLogger(__name__)
 
@@ -75,29 +75,19 @@ def format_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    from .. import runtime
-    from ..config import load_config
+def run_study(config, out: Path, models=MODELS, jobs: int | None = 1,
+              table_only: bool = False) -> list[dict]:
+    """``tcallus reproduce`` of ``config`` for each cell model of ``models`` into
+    ``out/<model>`` (skipped with ``table_only``: the folders are there), then the
+    table (:func:`table`), also written to ``out/cells_study.json``. The Taichi runtime
+    must be initialised (entry points do it)."""
     from .reproduce import reproduce
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("out", type=Path)
-    ap.add_argument("--set", dest="sets", action="append", default=[])
-    ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--models", nargs="+", default=list(MODELS))
-    ap.add_argument("--table-only", action="store_true")
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    if not args.table_only:
-        runtime.init(arch="cpu")
-        for model in args.models:
-            cfg = load_config(None, [*args.sets, f"cells.model={model}"])
-            reproduce(cfg, args.out / model, quiet=True, jobs=args.jobs)
-    rows = table(args.out, models=args.models)
-    (args.out / "cells_study.json").write_text(json.dumps(rows, indent=2) + "\n")
-    print(format_markdown(rows))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    out = Path(out)
+    if not table_only:
+        for model in models:
+            reproduce(config.replace({"cells.model": model}), out / model, quiet=True,
+                      jobs=jobs)
+    rows = table(out, models=models)
+    (out / "cells_study.json").write_text(json.dumps(rows, indent=2) + "\n")
+    return rows

@@ -232,7 +232,7 @@ def lineage_balance(days: int = 5, seed: int = 0, moving_origin: bool = True):
     """Worst |delta total - (inflow + divisions - deaths)| / total over ``days`` days on
     the callus, with random rule codes each day (every differentiation target)."""
     from ..healing.lineages import LineageCells
-    from ..healing.regulation import TissueHistory
+    from ..healing.materials import TissueHistory
     from ..healing.tissues import DIFFERENTIATED_CODES
 
     config, gm = _callus(1.0)
