@@ -30,10 +30,6 @@ class RunInterrupted(KeyboardInterrupt):
         self.signum = int(signum)
         super().__init__(f"interrupted by {signal.Signals(self.signum).name}")
 
-    @property
-    def exit_code(self) -> int:
-        return 128 + self.signum
-
 
 def signal_of(exc: BaseException) -> int:
     """The signal number of an interrupt (SIGINT for a plain KeyboardInterrupt)."""

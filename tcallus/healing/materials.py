@@ -42,7 +42,7 @@ from .tissues import (
 PERM_MIXING = ("linear", "log")
 
 #: the regions whose elements differentiate (gap, internal and external callus)
-REGULATED_REGIONS = (geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS)
+REGULATED_REGIONS = geo.CALLUS_REGIONS
 
 
 # --------------------------------------------------------------------------
@@ -216,20 +216,6 @@ class TissueHistory:
         for name, frac in self.code_fractions().items():
             out[name] = frac * f
         return out
-
-    # checkpoints -----------------------------------------------------------
-    def state_dict(self) -> dict:
-        """Copies of :attr:`arrays`: they restore this history exactly."""
-        return {k: v.copy() for k, v in self.arrays.items()}
-
-    def load_state_dict(self, d) -> None:
-        """Restore from :meth:`state_dict` output, in place (shapes must match)."""
-        for name, own in self.arrays.items():
-            a = np.asarray(d[name])
-            if a.shape != own.shape:
-                raise ValueError(f"tissue history '{name}' has shape {a.shape}, expected "
-                                 f"{own.shape} (different grid or window)")
-            own[...] = a
 
 
 # --------------------------------------------------------------------------

@@ -476,10 +476,6 @@ class ProliferationSolver(_Base):
         return self._inner(na), self._inner(ca)
 
 
-#: lineage order in the differentiated-cell array and the ``target`` codes (0 = none)
-LINEAGES = ("fibroblasts", "chondrocytes", "osteoblasts")
-
-
 class LineageSolver(_Base):
     """MSCs (diffusing) and three differentiated lineages (see module docstring).
 

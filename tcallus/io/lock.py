@@ -146,8 +146,3 @@ def folder_lock(folder: Path, *, command: str = "", wait: bool = False, on_wait=
         fh.close()  # releases the flock
 
 
-def holds_lock(folder: Path) -> bool:
-    """Whether this thread holds ``folder``'s lock."""
-    with _held_guard:
-        e = _held.get(str(Path(folder).resolve()))
-    return e is not None and e[0] == threading.get_ident()

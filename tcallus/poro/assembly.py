@@ -27,6 +27,7 @@ from ..grid import AxisymGrid
 from ..linsolve.base import GridHints, StepSystem
 from . import elements
 from .dofs import BoundaryConditions, DofMap
+from .elasticity import lame
 
 log = logging.getLogger(__name__)
 
@@ -75,9 +76,7 @@ class ElementMaterials:
 
     def lame(self) -> tuple[np.ndarray, np.ndarray]:
         """Lame parameters (lam, mu) (MPa) of the drained solid from E and nu."""
-        lam = self.E * self.nu / ((1 + self.nu) * (1 - 2 * self.nu))
-        mu = self.E / (2 * (1 + self.nu))
-        return lam, mu
+        return lame(self.E, self.nu)
 
     def validate(self, active: np.ndarray) -> None:
         """Range checks on the active elements; errors name the property."""

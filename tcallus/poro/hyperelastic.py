@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .elasticity import lame
+
 SOLIDS = ("svk", "neo-hookean")
 
 
@@ -76,22 +78,12 @@ def material_tangent(F: np.ndarray, lam, mu, solid: str = "svk") -> np.ndarray:
     return lam * ii + (mu - lam * lnJ) * sym
 
 
-def first_pk_total(F: np.ndarray, p, lam, mu, solid: str = "svk") -> np.ndarray:
-    """P = F S - J p F^-T (..., 3, 3): the mixture's first Piola-Kirchhoff stress (MPa)
-    with incompressible constituents (Biot alpha = 1), p the pore pressure (MPa)."""
-    S = pk2(F, lam, mu, solid)
-    J = np.linalg.det(F)[..., None, None]
-    FiT = np.swapaxes(np.linalg.inv(F), -1, -2)
-    return np.einsum("...iI,...IJ->...iJ", F, S) - J * np.asarray(p)[..., None, None] * FiT
-
-
 def uniaxial_strain_cauchy(stretch: float, E: float, nu: float, solid: str) -> float:
     """Closed-form axial Cauchy stress (MPa) of confined (uniaxial-strain) compression
     to ``stretch``: F = diag(1, stretch, 1). SVK: stretch (stretch^2 - 1)/2 (lam + 2 mu);
     neo-Hookean: (mu (stretch^2 - 1) + lam ln stretch) / stretch."""
     _check(solid)
-    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
-    mu = E / (2 * (1 + nu))
+    lam, mu = lame(E, nu)
     s = float(stretch)
     if solid == "svk":
         return s * (s * s - 1) / 2 * (lam + 2 * mu)

@@ -46,8 +46,6 @@ log = logging.getLogger(__name__)
 TOPIC = "tcallus-sweep"
 CASE_RECORD = "sweep_case.json"
 LOCK = LOCK_NAME  # the run folder's writer lock, kept by clear_run
-#: the states of a case folder, see :func:`folder_state`
-STATES = ("new", "finished", "resumable", "restart", "changed")
 
 
 def ensure_runtime(arch: str = "cpu", threads: int | None = 1) -> None:

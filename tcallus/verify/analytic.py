@@ -39,6 +39,8 @@ from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 from scipy.special import j0, j1
 
+from ..poro import elasticity
+
 __all__ = [
     "lame",
     "aggregate_modulus",
@@ -86,7 +88,7 @@ def lame(E: float, nu: float) -> tuple[float, float]:
     """Lame constants ``(lam, mu)`` of the drained solid from ``E, nu``."""
     _check_positive(E=E)
     _check_nu(nu)
-    return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+    return elasticity.lame(E, nu)
 
 
 def aggregate_modulus(E: float, nu: float) -> float:

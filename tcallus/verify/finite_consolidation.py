@@ -27,6 +27,8 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from ..poro.elasticity import lame
+
 
 def nominal_stress(s, lam: float, mu: float, solid: str):
     """Effective axial nominal stress P'(s) of confined compression (MPa)."""
@@ -45,8 +47,7 @@ class Column:
 
     def __init__(self, *, E: float, nu: float, k: float, H: float, traction, solid: str,
                  cells: int = 400):
-        self.lam = E * nu / ((1 + nu) * (1 - 2 * nu))
-        self.mu = E / (2 * (1 + nu))
+        self.lam, self.mu = lame(E, nu)
         self.k, self.H, self.traction, self.solid = k, H, traction, solid
         self.n = int(cells)
         self.dz = H / self.n

@@ -25,6 +25,7 @@ import numpy as np
 from ..grid import AxisymGrid
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
+from ..poro.elasticity import lame
 from ..poro.hyperelastic import uniaxial_strain_cauchy
 from ..poro.large_strain import large_strain_factory
 from ..poro.ramp import NewtonOptions, PoroelasticModel, ramp_history
@@ -77,7 +78,7 @@ def large_patch(solid: str, stretch: float = 0.9, E: float = 1.0, nu: float = 0.
     bc = _column_bc(g)
     mat = ElementMaterials.uniform(g, E=E, nu=nu, perm=1.0)
     if kinematics == "small":
-        lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+        lam, mu = lame(E, nu)
         sigma = (lam + 2 * mu) * (stretch - 1)
     else:
         sigma = uniaxial_strain_cauchy(stretch, E, nu, solid)
@@ -178,7 +179,7 @@ def consolidation(cells: int, solid: str = "svk", steps: int = 40, load: float =
     ``reference="backward-euler"``: the reference integrated by backward Euler at the
     FE's own steps (the difference is then the spatial error alone);
     ``"solve_ivp"``: time-converged (the difference includes the FE's time error)."""
-    lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+    lam, mu = lame(E, nu)
     T = H * H / (k * (lam + 2 * mu))
     t_ramp = 0.1 * T
     times = np.linspace(0.0, 1.0 * T, steps + 1)[1:]

@@ -203,10 +203,6 @@ class UserRule:
         else:
             self._who = f"function {func!r} of {'file' if is_file else 'module'} {target!r}"
 
-    @classmethod
-    def from_spec(cls, spec: str, section=None) -> "UserRule":
-        return cls(spec)
-
     def regulate(self, stimuli: Mapping[str, np.ndarray]) -> RuleResult:
         shape = next(iter(stimuli.values())).shape if len(stimuli) else ()
         try:
