@@ -158,3 +158,22 @@ def test_run_folder_files(tmp_path):
     assert np.allclose(mesh.point_data["u_z"], z["u_z"].ravel())
     for fig in ("tissue_maps.png", "ifs.png", "probe_stimuli.png", "regions.png"):
         assert (d / "figures" / fig).stat().st_size > 1000
+
+
+def test_the_rule_names_the_velocity_it_reads():
+    """regulation.velocity reaches the rule (its ``velocity``), not the mechanics; the
+    loop's fluid_velocity_um_s is the stimulus of that definition."""
+    from tcallus.healing.regulation import PrendergastRule, rule_from_config
+    from tcallus.healing.stimuli import mechanical_stimuli, rule_velocity
+    from tcallus.poro.stimuli import VELOCITY_DEFINITIONS
+
+    cfg = Config.default().replace(**{"regulation.velocity": "darcy"})
+    assert rule_velocity(rule_from_config(cfg.regulation)) == "darcy"
+    assert rule_velocity(rule_from_config(Config.default().regulation)) == "interstitial"
+    assert rule_velocity(object()) == "interstitial"  # a rule that declares none
+    with pytest.raises(ValueError, match="velocity='relative'; allowed: interstitial, darcy"):
+        PrendergastRule(velocity="relative")
+    raw = {name: np.full(3, float(i)) for i, name in enumerate(VELOCITY_DEFINITIONS.values())}
+    for velocity, name in VELOCITY_DEFINITIONS.items():
+        st = mechanical_stimuli(raw, (3,), velocity)
+        assert st["fluid_velocity_um_s"] is st[name]

@@ -307,13 +307,14 @@ def test_a_non_finite_stimulus_stops_the_day_naming_it():
     sim = HealingSimulation(load_config(None, ["model.origin=soft_tissue", "model.element_size=1.0"]))
     real = sim.poro.stimuli
 
-    def poisoned(x, velocity="interstitial"):
-        st = dict(real(x, velocity=velocity))
-        v = np.array(st["fluid_velocity_um_s"], dtype=float)
+    def poisoned(x):  # the rule's fluid velocity (interstitial) made infinite in one element
+        st = dict(real(x))
+        v = np.array(st["interstitial_velocity_um_s"], dtype=float)
         v[np.argmax(v)] = np.inf
-        st["fluid_velocity_um_s"] = v
+        st["interstitial_velocity_um_s"] = v
         return st
 
     sim.poro.stimuli = poisoned
-    with pytest.raises(SimulationError, match=r"day 0: non-finite fluid_velocity_um_s .* at r = "):
+    with pytest.raises(SimulationError,
+                       match=r"day 0: non-finite interstitial_velocity_um_s .* at r = "):
         sim.run(max_days=0)

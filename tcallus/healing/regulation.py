@@ -64,7 +64,9 @@ from tcallus.healing.theories.base import RegulationRule, RuleOutputError, RuleR
 from tcallus.healing.theories.carter import CarterRule
 from tcallus.healing.theories.claes_heigele import ClaesHeigeleRule
 from tcallus.healing.theories.deviatoric import DeviatoricRule
+from tcallus.healing.stimuli import DEFAULT_VELOCITY
 from tcallus.healing.theories.user import UserRule, is_user_spec
+from tcallus.poro.stimuli import velocity_stimulus
 # moved to tcallus.healing.materials; re-exported here for one release (config.py reads
 # PERM_MIXING from here)
 from tcallus.healing.materials import (  # noqa: F401
@@ -75,9 +77,6 @@ from tcallus.healing.materials import (  # noqa: F401
     mixed_properties,
     property_table,
 )
-
-#: mm/s -> um/s
-MM_PER_S_TO_UM_PER_S = 1e3
 
 
 @dataclass(frozen=True)
@@ -152,9 +151,13 @@ class PrendergastRule:
 
     name = "prendergast"
     stimuli = ("octahedral_shear_strain", "fluid_velocity_um_s")
+    #: the fluid velocity v it reads (tcallus.poro.stimuli.VELOCITY_DEFINITIONS)
+    velocity = "interstitial"
 
-    def __init__(self, params: RegulationParams = DEFAULT_PARAMS):
+    def __init__(self, params: RegulationParams = DEFAULT_PARAMS, velocity: str = "interstitial"):
         self.params = params
+        velocity_stimulus(velocity)  # ValueError naming the allowed ones
+        self.velocity = velocity
 
     @classmethod
     def from_config(cls, section=None) -> "PrendergastRule":
@@ -202,8 +205,14 @@ def make_rule(theory: str, section=None) -> RegulationRule:
 
 def rule_from_config(regulation) -> RegulationRule:
     """The rule of a ``[regulation]`` config section: ``regulation.theory`` with the
-    parameters of its own section."""
+    parameters of its own section, reading the fluid velocity ``regulation.velocity``
+    (its ``velocity``, :func:`tcallus.healing.stimuli.rule_velocity`)."""
     theory = regulation.theory
     if is_user_spec(theory):
-        return UserRule(theory)
-    return make_rule(theory, getattr(regulation, theory_section(theory), None))
+        rule = UserRule(theory)
+    else:
+        rule = make_rule(theory, getattr(regulation, theory_section(theory), None))
+    if regulation.velocity != getattr(rule, "velocity", DEFAULT_VELOCITY):
+        velocity_stimulus(regulation.velocity)
+        rule.velocity = regulation.velocity
+    return rule

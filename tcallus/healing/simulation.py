@@ -8,13 +8,17 @@ then runs, in this order (:meth:`HealingSimulation.advance`):
    spread by diffusion, dn/dt = D lap(n), eq. 3; :mod:`tcallus.healing.cells`);
 2. **materials**: element properties by the rule of mixtures (eq. 2) between
    granulation tissue and the differentiated tissue, whose properties are
-   averaged over the last ``smoothing_days`` days (temporal smoothing);
+   averaged over the last ``smoothing_days`` days (temporal smoothing;
+   :mod:`tcallus.healing.materials`);
 3. **mechanics**: the poroelastic analysis of the 500 N ramp over 0.5 s;
 4. **stimuli**: the element stimuli at peak load, by name
    (:mod:`tcallus.healing.stimuli`);
 5. **rule**: the regulation rule (default Prendergast: S = gamma/a + v/b;
    :mod:`tcallus.healing.regulation`) gives each element's tissue for the day,
-   recorded in the tissue history.
+   recorded in the tissue history;
+6. **report**: the healing measures (IFS, bridging, equilibrium;
+   :mod:`tcallus.healing.measures`), the history row
+   (:mod:`tcallus.healing.history_row`) and the day's fields.
 
 Only callus elements (gap, internal and external callus) differentiate;
 cortex and marrow keep their properties. The loop reports each finished day
@@ -39,20 +43,23 @@ from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
 from ..poro.ramp import PoroelasticModel, ramp_history
 from . import geometry as geo
-from .cells import CellModel, make_cell_model
 from . import measures
-from .history_row import REPORT_REGIONS, history_row, region_fractions
-from .materials import FRACTION_CODES, REGULATED_REGIONS, TissueHistory, element_materials
+from .cells import CellModel, make_cell_model
+from .history_row import REPORT_REGIONS, history_row, region_fractions  # noqa: F401 - re-exported
+from .materials import (  # noqa: F401 - FRACTION_CODES re-exported (below)
+    FRACTION_CODES,
+    REGULATED_REGIONS,
+    TissueHistory,
+    element_materials,
+)
 from .regulation import RegulationRule, rule_from_config
-from .stimuli import Stimuli, check_provided, mechanical_stimuli
+from .stimuli import Stimuli, check_provided, mechanical_stimuli, rule_velocity
 from .tissues import TissueCode, property_arrays
 
 log = logging.getLogger(__name__)
 
-# REGULATED_REGIONS, FRACTION_CODES (healing.materials) and REPORT_REGIONS
-# (healing.history_row) are re-exported here for one release
-__all__ = ["FRACTION_CODES", "REGULATED_REGIONS", "REPORT_REGIONS", "DayResult",
-           "HealingSimulation", "HealingState", "Observer", "SimulationError"]
+# REGULATED_REGIONS, FRACTION_CODES (now in healing.materials) and REPORT_REGIONS (now in
+# healing.history_row) stay importable from here for one release
 
 #: prefix of the tissue history's arrays in :attr:`HealingState.arrays`
 HISTORY_PREFIX = "history."
@@ -126,6 +133,8 @@ class HealingSimulation:
         self.rule = rule_from_config(r) if rule is None else rule
         try:
             check_provided(self.rule)
+            #: the fluid velocity the rule reads (its fluid_velocity_um_s)
+            self.velocity = rule_velocity(self.rule)
         except ValueError as exc:
             raise SimulationError(str(exc)) from None
         #: per-code (E MPa, nu, k mm^4/(N s), porosity) of the configured tissues
@@ -243,8 +252,7 @@ class HealingSimulation:
 
     def _stimuli(self, day: int, x: np.ndarray) -> Stimuli:
         """The element stimuli of the solution at peak load, checked finite."""
-        st = mechanical_stimuli(self.poro.stimuli(x, velocity=self.config.regulation.velocity),
-                                self.region.shape)
+        st = mechanical_stimuli(self.poro.stimuli(x), self.region.shape, self.velocity)
         self._check_finite(day, x, st)
         return st
 

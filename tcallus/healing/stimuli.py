@@ -12,6 +12,13 @@ Strains are tensor strains (tension positive), stresses MPa (tension
 positive), the pore pressure MPa (positive when pressurised), the derived
 ``hydrostatic_pressure_mpa = -hydrostatic_stress_mpa`` MPa (compression
 positive), velocities um/s. Definitions: :mod:`tcallus.poro.stimuli`.
+
+The fluid velocity a rule reads: the mechanics provide the Darcy flux and the
+interstitial velocity (:data:`~tcallus.poro.stimuli.VELOCITY_DEFINITIONS`); a rule
+declares which one its ``fluid_velocity_um_s`` is with a ``velocity`` attribute
+(default ``"interstitial"``, :func:`rule_velocity`; ``regulation.velocity`` sets it for
+the configured rule), and :func:`mechanical_stimuli` makes ``fluid_velocity_um_s`` that
+array. The option is not passed through the mechanics.
 """
 from __future__ import annotations
 
@@ -20,6 +27,10 @@ from typing import Callable, Iterator, Mapping
 
 import numpy as np
 
+from ..poro.stimuli import velocity_stimulus
+
+#: the fluid velocity of a rule that declares none
+DEFAULT_VELOCITY = "interstitial"
 
 #: every stimulus the mechanics provides -> its unit
 UNITS: Mapping[str, str] = MappingProxyType({
@@ -29,7 +40,7 @@ UNITS: Mapping[str, str] = MappingProxyType({
     "octahedral_shear_strain": "-",
     "darcy_flux_um_s": "um/s",
     "interstitial_velocity_um_s": "um/s",
-    "fluid_velocity_um_s": "um/s",  # the one of regulation.velocity
+    "fluid_velocity_um_s": "um/s",  # the one the rule reads (rule_velocity)
     "pore_pressure_mpa": "MPa",
     "hydrostatic_stress_mpa": "MPa",
     # derived here from the above (:data:`DERIVED`), whatever the formulation
@@ -75,15 +86,28 @@ class Stimuli(Mapping):
         return len(self._arrays)
 
 
-def mechanical_stimuli(raw: Mapping[str, np.ndarray], shape: tuple[int, ...]) -> Stimuli:
+def rule_velocity(rule) -> str:
+    """The fluid velocity ``rule`` reads: its ``velocity`` attribute (a key of
+    :data:`~tcallus.poro.stimuli.VELOCITY_DEFINITIONS`), default :data:`DEFAULT_VELOCITY`."""
+    velocity = getattr(rule, "velocity", DEFAULT_VELOCITY)
+    velocity_stimulus(velocity)  # ValueError naming the allowed ones
+    return velocity
+
+
+def mechanical_stimuli(raw: Mapping[str, np.ndarray], shape: tuple[int, ...],
+                       velocity: str = DEFAULT_VELOCITY) -> Stimuli:
     """The formulation's element stimuli ``raw`` (flat arrays, e.g.
     :meth:`tcallus.poro.ramp.PoroelasticModel.stimuli` of the solution at peak
     load) as named arrays of the element grid ``shape``, with their units, plus the
     :data:`DERIVED` stimuli (hydrostatic pressure ``-sigma_h``, compression positive;
     the largest principal strain magnitude; the maximum and minimum principal strains
     are ``eps_1`` and ``eps_3``). A derived name the
-    formulation already provides is kept as given."""
+    formulation already provides is kept as given, except ``fluid_velocity_um_s``: the
+    fluid velocity ``velocity`` (the rule's, :func:`rule_velocity`) where ``raw`` has it."""
     arrays = {k: np.asarray(v).reshape(shape) for k, v in raw.items()}
+    fluid = velocity_stimulus(velocity)
+    if fluid in arrays:
+        arrays["fluid_velocity_um_s"] = arrays[fluid]
     for k, v in _derive(arrays).items():
         arrays.setdefault(k, v)
     return Stimuli(arrays, UNITS)

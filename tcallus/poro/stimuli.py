@@ -8,15 +8,32 @@ shear, not engineering) and pressure gradient:
 * Darcy flux q = -k grad p (mm/s); interstitial fluid velocity v = q / porosity
   (the speed of the fluid relative to the solid, which is what the
   precursor cells feel; Prendergast et al. 1997); both reported, magnitudes
-  in um/s (``velocity`` chooses which feeds ``fluid_velocity``);
+  in um/s (:data:`VELOCITY_DEFINITIONS` names them; ``velocity`` chooses which is
+  also returned as ``fluid_velocity_um_s``);
 * hydrostatic stress of the total stress tr(sigma' - alpha p I)/3 (MPa,
   tension positive), and the pore pressure p (MPa).
 """
 from __future__ import annotations
 
+from types import MappingProxyType
+from typing import Mapping
+
 import numpy as np
 
-VELOCITY_DEFINITIONS = ("interstitial", "darcy")
+#: the fluid velocities the mechanics provide: definition -> the stimulus holding it
+#: (a regulation rule declares the one it reads, tcallus.healing.stimuli.rule_velocity)
+VELOCITY_DEFINITIONS: Mapping[str, str] = MappingProxyType({
+    "interstitial": "interstitial_velocity_um_s",  # Darcy flux / porosity
+    "darcy": "darcy_flux_um_s",
+})
+
+
+def velocity_stimulus(velocity: str) -> str:
+    """The stimulus name of the fluid velocity ``velocity`` (a key of
+    :data:`VELOCITY_DEFINITIONS`); ``ValueError`` naming the allowed ones otherwise."""
+    if velocity not in VELOCITY_DEFINITIONS:
+        raise ValueError(f"velocity={velocity!r}; allowed: {', '.join(VELOCITY_DEFINITIONS)}")
+    return VELOCITY_DEFINITIONS[velocity]
 
 
 def octahedral_shear_strain(e1, e2, e3):
@@ -27,8 +44,7 @@ def octahedral_shear_strain(e1, e2, e3):
 
 def compute_stimuli(system, x: np.ndarray, velocity: str = "interstitial") -> dict[str, np.ndarray]:
     """Per-element stimuli (flat arrays of length n_elements; void elements 0)."""
-    if velocity not in VELOCITY_DEFINITIONS:
-        raise ValueError(f"velocity={velocity!r}; allowed: {', '.join(VELOCITY_DEFINITIONS)}")
+    fluid = velocity_stimulus(velocity)
     c = system.centroid_fields(x)
     m = system.materials
     err, ezz, ett, erz, p, dpr, dpz = c.T
@@ -46,13 +62,13 @@ def compute_stimuli(system, x: np.ndarray, velocity: str = "interstitial") -> di
     lam, mu = m.lame()
     ev = err + ezz + ett
     hyd = np.where(act, (3 * lam + 2 * mu) * ev / 3.0 - m.alpha * p, 0.0)
-    return {
+    out = {
         "eps_rr": err, "eps_zz": ezz, "eps_tt": ett, "eps_rz": erz,
         "eps_1": e1, "eps_2": e2, "eps_3": e3, "eps_vol": ev,
         "octahedral_shear_strain": gamma,
         "darcy_flux_um_s": darcy,
         "interstitial_velocity_um_s": inter,
-        "fluid_velocity_um_s": inter if velocity == "interstitial" else darcy,
-        "pore_pressure_mpa": p,
-        "hydrostatic_stress_mpa": hyd,
     }
+    out["fluid_velocity_um_s"] = out[fluid]
+    out.update(pore_pressure_mpa=p, hydrostatic_stress_mpa=hyd)
+    return out
