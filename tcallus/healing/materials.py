@@ -15,6 +15,13 @@ Temporal smoothing (Lacroix & Prendergast 2000a): ``P_tissue`` is the mean of
 the differentiated-tissue properties of the element over the last 10 days
 (:class:`TissueHistory`).
 
+Resorption: on a day with ``S <= resorption_max`` the element's
+differentiated-tissue property set for that day is that of the *resorbed*
+tissue, by default granulation tissue (matrix removed, space refilled by
+undifferentiated tissue, as in this model family); ``resorbed_as="marrow"``
+(or any Table 1 tissue name) changes it. Resorbed days are counted as a tissue
+fraction of their own.
+
 Outside the callus (:data:`REGULATED_REGIONS`) the elements keep the properties of
 their region's tissue (cortical bone, marrow; granulation tissue elsewhere):
 :func:`element_materials` gives a day's element properties (the fields of

@@ -45,8 +45,9 @@ Bands (upper limits inclusive)::
     0.01  < S <= 0.267  mature bone
     S <= 0.01        resorption
 
-Material update (rule of mixtures, paper eq. 2), temporal smoothing and the
-tissue fractions: :mod:`tcallus.healing.materials`.
+Material update (rule of mixtures, paper eq. 2), temporal smoothing, the
+property set of a resorbed element and the tissue fractions:
+:mod:`tcallus.healing.materials`.
 
 Units: E in MPa, k in mm^4/(N s) (solver units; Table 1 values x 1e12),
 fluid velocity in um/s (multiply mm/s by 1e3).
@@ -64,9 +65,8 @@ from tcallus.healing.theories.base import RegulationRule, RuleOutputError, RuleR
 from tcallus.healing.theories.carter import CarterRule
 from tcallus.healing.theories.claes_heigele import ClaesHeigeleRule
 from tcallus.healing.theories.deviatoric import DeviatoricRule
-from tcallus.healing.stimuli import DEFAULT_VELOCITY
 from tcallus.healing.theories.user import UserRule, is_user_spec
-from tcallus.poro.stimuli import velocity_stimulus
+
 # moved to tcallus.healing.materials; re-exported here for one release (config.py reads
 # PERM_MIXING from here)
 from tcallus.healing.materials import (  # noqa: F401
@@ -77,6 +77,8 @@ from tcallus.healing.materials import (  # noqa: F401
     mixed_properties,
     property_table,
 )
+from tcallus.healing.stimuli import DEFAULT_VELOCITY
+from tcallus.poro.stimuli import velocity_stimulus
 
 
 @dataclass(frozen=True)
