@@ -109,8 +109,8 @@ class _Case:
         self.seconds: list[float] = []
         orig = sim._mechanics
 
-        def mech(day, mats):
-            res = orig(day, mats)
+        def mech(*args):  # (day, mats, state)
+            res = orig(*args)
             self.newton.extend(res.newton_iterations)
             return res
 
