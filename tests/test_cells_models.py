@@ -9,11 +9,11 @@ import pytest
 
 from tcallus.config import Config, ConfigError, load_config
 from tcallus.healing import geometry as geo
-from tcallus.healing import preflight
+from tcallus.io import preflight
 from tcallus.healing.cells import DiffusionCells, make_cell_model
 from tcallus.healing.moving_origin import origin_source, soft_tissue_layer
 from tcallus.healing.proliferation import ProliferationCells
-from tcallus.healing.regulation import FRACTION_NAMES
+from tcallus.healing.materials import FRACTION_NAMES
 from tcallus.healing.simulation import HealingSimulation
 from tcallus.healing.tissues import TissueCode
 from tcallus.io.checkpoint import checkpoint_arrays, load_checkpoint, write_checkpoint
@@ -357,3 +357,9 @@ def test_growth_factor_produced_without_decay_or_diffusion_grows_linearly():
     dom = gm.cell_domain
     np.testing.assert_allclose(a["growth_factor"][dom], 1.0, rtol=1e-13)
     assert np.all(a["cells"][dom] == 1.0)
+
+
+def test_preflight_moved_to_io_and_its_old_name_is_the_same_module():
+    import tcallus.healing.preflight as old
+
+    assert old is preflight and preflight.__name__ == "tcallus.io.preflight"

@@ -143,3 +143,34 @@ def test_compute_flags_have_one_meaning_each(monkeypatch, tmp_path):
         init_runtime(parse(["run", "--processes", "-1"]), Config())
     text = tcli.build_parser()._subparsers._group_actions[0].choices["run"].format_help()
     assert "--processes" in text and "--no-background-writer" in text
+
+
+def test_run_terminal_lines_are_one_fact_each(tmp_path):
+    """The end of ``tcallus run``: the IFS, the healing days, the folder and the wall time,
+    each on its own short line (no raw summary dict)."""
+    from tcallus.cli.run import summary_lines
+
+    s = {"status": "finished", "days_run": 40, "ifs_initial": 0.18, "ifs_final": 0.004,
+         "day_ifs_below_0.01": 35, "bridging_day": 40}
+    assert summary_lines(s, tmp_path, 63.2) == [
+        "IFS 0.1800 on day 0, 0.0040 on day 40", "healed: IFS < 0.01 on day 35, bridged on day 40",
+        f"run folder: {tmp_path}", "wall time 63 s"]
+    s.update(ifs_final=0.1, **{"day_ifs_below_0.01": None, "bridging_day": None})
+    assert summary_lines(s, tmp_path, 1)[1] == ("healed: not within 40 days (IFS never < 0.01, "
+                                                "not bridged)")
+
+
+def test_cells_study_is_a_subcommand(tmp_path, capsys):
+    """``tcallus cells-study OUT --table-only``: the table of run folders already in OUT."""
+    import tcallus.cli as tcli
+    from tcallus.healing.cells import ORIGINS
+
+    for origin in ORIGINS:
+        d = tmp_path / "diffusion" / origin
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(
+            {"ifs_initial": 0.2, "day_ifs_below_0.01": 30, "bridging_day": 35, "days_run": 40}))
+    assert tcli.main(["cells-study", str(tmp_path), "--table-only", "--models", "diffusion"]) == 0
+    rows = json.loads((tmp_path / "cells_study.json").read_text())
+    assert [r["origin"] for r in rows] == list(ORIGINS)
+    assert "| diffusion | soft_tissue | 0.200 | 30 | 35 |" in capsys.readouterr().out

@@ -187,7 +187,7 @@ def test_absurd_diffusion_stops_within_seconds_naming_the_key(tmp_path):
 
 def test_predictions_follow_the_grid_and_refuse_memory_and_disk(monkeypatch, tmp_path):
     from tcallus.config import load_config
-    from tcallus.healing import preflight
+    from tcallus.io import preflight
 
     cfg = load_config(None, ["model.origin=soft_tissue"])
     p0 = preflight.predict(cfg)
@@ -280,7 +280,7 @@ def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path, backend):
 
 def test_predicted_compute_time_is_checked_against_runtime_max_hours():
     from tcallus.config import load_config
-    from tcallus.healing import preflight
+    from tcallus.io import preflight
 
     cfg = load_config(None, ["model.origin=soft_tissue", "solver.name=jacobi-cg",
                              "loading.ramp_steps=1000"])
@@ -307,13 +307,14 @@ def test_a_non_finite_stimulus_stops_the_day_naming_it():
     sim = HealingSimulation(load_config(None, ["model.origin=soft_tissue", "model.element_size=1.0"]))
     real = sim.poro.stimuli
 
-    def poisoned(x, velocity="interstitial"):
-        st = dict(real(x, velocity=velocity))
-        v = np.array(st["fluid_velocity_um_s"], dtype=float)
+    def poisoned(x):  # the rule's fluid velocity (interstitial) made infinite in one element
+        st = dict(real(x))
+        v = np.array(st["interstitial_velocity_um_s"], dtype=float)
         v[np.argmax(v)] = np.inf
-        st["fluid_velocity_um_s"] = v
+        st["interstitial_velocity_um_s"] = v
         return st
 
     sim.poro.stimuli = poisoned
-    with pytest.raises(SimulationError, match=r"day 0: non-finite fluid_velocity_um_s .* at r = "):
+    with pytest.raises(SimulationError,
+                       match=r"day 0: non-finite interstitial_velocity_um_s .* at r = "):
         sim.run(max_days=0)

@@ -39,7 +39,7 @@ import numpy as np
 
 from . import geometry as geo
 from .moving_origin import last_codes, origin_source
-from .regulation import FRACTION_NAMES
+from .materials import FRACTION_NAMES
 from .tissues import TissueCode
 from tcallus.config.registry import register_section
 from tcallus.config.schema import Section, param
