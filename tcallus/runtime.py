@@ -173,5 +173,5 @@ class RuntimeConfig(Section):
                          min=0)
     max_hours: float = param(72.0, "Refuse, before day 0, a run whose predicted compute time "
                              "(a lower bound from the solver, the unknowns, the ramp steps, the "
-                             "days and the diffusion substeps; see tcallus.healing.preflight) "
+                             "days and the diffusion substeps; see tcallus.io.preflight) "
                              "exceeds this; 0 = no limit.", "hours", min=0.0)

@@ -30,6 +30,7 @@ def test_main_with_missing_peers_prints_their_rows(monkeypatch, capsys):
     assert "not installed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_large_strain_bench_rows_at_level0(capsys):
     """bench/large_strain.py: one small and one large-strain day at L0 give a table row each
     with the ratio against small measured in the same process."""

@@ -357,9 +357,3 @@ def test_growth_factor_produced_without_decay_or_diffusion_grows_linearly():
     dom = gm.cell_domain
     np.testing.assert_allclose(a["growth_factor"][dom], 1.0, rtol=1e-13)
     assert np.all(a["cells"][dom] == 1.0)
-
-
-def test_preflight_moved_to_io_and_its_old_name_is_the_same_module():
-    import tcallus.healing.preflight as old
-
-    assert old is preflight and preflight.__name__ == "tcallus.io.preflight"

@@ -59,6 +59,7 @@ def test_bad_input_gives_one_clear_line(args, words, tmp_path):
     assert not (tmp_path / "o" / "history.csv").exists()  # stopped before any computation
 
 
+@pytest.mark.slow
 def test_run_and_plot(tmp_path):
     out = tmp_path / "run"
     r = tcallus("run", "--origin", "instant", "--days", "2", "--set", "model.element_size=1.0",

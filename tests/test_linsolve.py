@@ -54,7 +54,7 @@ def test_solver_from_config_passes_the_config_options():
     assert config_options(cfg) == {"rtol": 1e-9, "inner_rtol": 1e-11, "maxit": 77}
     solver = solver_from_config(cfg)
     assert (solver.rtol, solver.inner_rtol, solver.maxit) == (1e-9, 1e-11, 77)
-    assert config_options(type(s)(name="direct")) == {"threads": 0}  # solver.processes
+    assert config_options(type(s)(name="direct")) == {"processes": 0}  # solver.processes
     assert solver_from_config(type(s)(name="mg-gmres", max_iterations=300)).maxit == 300
 
 

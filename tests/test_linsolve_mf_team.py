@@ -60,7 +60,7 @@ def test_team_factor_is_bitwise_the_serial_one_and_solves_agree(callus, sym, pro
 
 def test_direct_solver_on_two_processes_matches_one(callus):
     system, A, b = callus
-    one, two = DirectSolver(threads=1), DirectSolver(threads=2)
+    one, two = DirectSolver(processes=1), DirectSolver(processes=2)
     try:
         one.prepare(system, 0.05)
         two.prepare(system, 0.05)
@@ -74,7 +74,7 @@ def test_direct_solver_on_two_processes_matches_one(callus):
 
 def test_a_dead_worker_falls_back_to_one_process(callus, caplog):
     system, A, b = callus
-    s = DirectSolver(threads=2)
+    s = DirectSolver(processes=2)
     s.TEAM_SOLVE_MIN_UNKNOWNS = 0  # solves through the team, too
     try:
         s.prepare(system, 0.05)
@@ -118,7 +118,7 @@ def test_a_front_that_is_not_definite_in_a_worker_raises(callus, sym):
 def test_no_room_in_shared_memory_means_one_process(callus, monkeypatch, caplog):
     system, A, b = callus
     monkeypatch.setattr("tcallus.linsolve.direct.mf_team.shared_memory_free", lambda: 1024)
-    s = DirectSolver(threads=2)
+    s = DirectSolver(processes=2)
     with caplog.at_level(logging.WARNING, logger="tcallus.linsolve.direct.solver"):
         s.prepare(system, 0.05)
     assert "could not start 2 worker processes" in caplog.text and "/dev/shm" in caplog.text

@@ -211,5 +211,5 @@ def test_factor_stores_less_than_superlu(callus):
 def test_bad_options_are_refused():
     with pytest.raises(ValueError, match="method"):
         DirectSolver(method="cholmod")
-    with pytest.raises(ValueError, match="threads"):
-        DirectSolver(threads=0)
+    with pytest.raises(ValueError, match=r"processes=-1 must be >= 0"):
+        DirectSolver(processes=-1)

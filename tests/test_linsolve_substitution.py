@@ -86,7 +86,7 @@ def test_solve_before_load_is_refused(factor):
 
 def test_direct_solver_precondition(factor):
     system, A, sym, mf = factor
-    solver = DirectSolver(threads=1)
+    solver = DirectSolver(processes=1)
     solver.prepare(system.step_system(DT))
     b = _rhs(A.shape[0], 5)
     x = solver.solve(b)

@@ -209,11 +209,3 @@ def test_tissue_fractions_sum_to_one():
     fr = h2.tissue_fractions(0.8)
     assert fr["fibrous"][0] == pytest.approx(0.4) and fr["cartilage"][0] == pytest.approx(0.2)
     assert fr["resorbed"][0] == pytest.approx(0.2) and fr["granulation"][0] == pytest.approx(0.2)
-
-
-def test_materials_names_still_importable_from_regulation():
-    """The rule of mixtures and the tissue history moved to healing.materials; the old
-    names stay importable from healing.regulation for one release."""
-    for name in ("mix", "mixed_properties", "property_table", "TissueHistory",
-                 "FRACTION_NAMES", "PERM_MIXING"):
-        assert getattr(rg, name) is getattr(mt, name)

@@ -45,6 +45,7 @@ def test_strain_explosion_names_the_region(tmp_path):
     assert any(name in r.stderr for name in ("gap", "external callus", "internal callus")), r.stderr
 
 
+@pytest.mark.slow
 def test_same_config_same_history_on_1_and_2_threads(tmp_path):
     """Bitwise: the direct solver, the element kernels (one slot per element)
     and the serial diffusion kernel do not depend on the thread count."""

@@ -36,6 +36,7 @@ def reference(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_matches_uninterrupted(reference, tmp_path):
     _kill_resume_compare(reference, tmp_path, ARGS, 30)
 
@@ -48,6 +49,7 @@ CELL_MODEL_ARGS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", sorted(CELL_MODEL_ARGS))
 def test_sigkill_then_resume_each_cell_model(model, tmp_path):
     days = 12
@@ -59,6 +61,7 @@ def test_sigkill_then_resume_each_cell_model(model, tmp_path):
     _kill_resume_compare(ref, tmp_path, args, days)
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_in_large_strain(tmp_path):
     """Large strain carries a day-to-day Newton predictor: its memory is checkpointed
     with the state, so the resumed run is the uninterrupted one bit for bit too."""

@@ -96,6 +96,7 @@ def test_lock_refuses_another_thread(tmp_path):
 
 
 # -- two writers, after a SIGKILL ----------------------------------------------------------
+@pytest.mark.slow
 def test_two_concurrent_resumes_one_refuses_history_each_day_once(tmp_path):
     out = tmp_path / "cc"
     p = subprocess.Popen(cli("run", *BASE, "--days", "60", "--out", str(out)),
@@ -125,6 +126,7 @@ def test_two_concurrent_resumes_one_refuses_history_each_day_once(tmp_path):
 
 
 # -- signals ---------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_signal_ends_run_interrupted_and_resume_matches_uninterrupted(tmp_path, sig, code):
     days = ["--days", "8"]
@@ -236,6 +238,7 @@ def test_input_error_is_exit_2(capsys):
 
 
 # -- a sweep passes the signal to its cases --------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["dask", "local pool"])
 def test_sweep_sigterm_records_cases_interrupted_not_failed(tmp_path, backend):
     if backend == "dask":

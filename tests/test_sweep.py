@@ -236,6 +236,7 @@ def _running_attempt(folder: Path, min_days: int):
     return rec["attempts"][-1]["pid"]
 
 
+@pytest.mark.slow
 def test_sweep_survives_a_killed_worker(client, tmp_path):
     """4 coarse cases on 2 workers; one worker is SIGKILLed in the middle of a case:
     its nanny restarts it, Dask runs the task again and the case resumes from its
@@ -345,6 +346,7 @@ def _results_without_timing(path):
     return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(open(path))]
 
 
+@pytest.mark.slow
 def test_local_pool_without_dask_gives_the_dask_results(client, tmp_path):
     """A 2-case sweep with ``distributed`` unimportable runs on the local spawn pool
     (``sweep.json`` says so) with the results.csv values of the Dask backend."""
@@ -374,6 +376,7 @@ def test_local_pool_without_dask_gives_the_dask_results(client, tmp_path):
             history(tmp_path / "dask" / c.name / "history.csv")
 
 
+@pytest.mark.slow
 def test_local_pool_runs_a_case_again_after_its_worker_died(tmp_path):
     """SIGKILL of a pool worker mid-case: the pool is started again and the case
     resumes from its checkpoint, with the history of an uninterrupted run."""

@@ -152,6 +152,7 @@ def _cli(*args, cwd):
                           env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
 
 
+@pytest.mark.slow
 def test_a_rule_from_a_file_outside_the_package_runs_through_the_cli(tmp_path):
     """The example rule of examples/, copied outside the checkout; bad specs exit 2 before
     any computation (no run folder), a bad output exits 1 on day 0 naming the rule."""

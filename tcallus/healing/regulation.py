@@ -67,16 +67,6 @@ from tcallus.healing.theories.claes_heigele import ClaesHeigeleRule
 from tcallus.healing.theories.deviatoric import DeviatoricRule
 from tcallus.healing.theories.user import UserRule, is_user_spec
 
-# moved to tcallus.healing.materials; re-exported here for one release (config.py reads
-# PERM_MIXING from here)
-from tcallus.healing.materials import (  # noqa: F401
-    FRACTION_NAMES,
-    PERM_MIXING,
-    TissueHistory,
-    mix,
-    mixed_properties,
-    property_table,
-)
 from tcallus.healing.stimuli import DEFAULT_VELOCITY
 from tcallus.poro.stimuli import velocity_stimulus
 

@@ -12,8 +12,10 @@ from dataclasses import dataclass
 
 from tcallus.config.registry import register_section
 from tcallus.config.schema import ConfigError, Section, check_order, param, show, suggest
-from tcallus.healing.regulation import DEFAULT_PARAMS, PERM_MIXING, THEORIES, RegulationParams
+from tcallus.healing.materials import PERM_MIXING
+from tcallus.healing.regulation import DEFAULT_PARAMS, THEORIES, RegulationParams
 from tcallus.healing.theories import user as _user_rule
+from tcallus.poro.stimuli import VELOCITY_DEFINITIONS
 
 __all__ = ["PrendergastConfig", "RegulationConfig"]
 
@@ -96,7 +98,7 @@ class RegulationConfig(Section):
                                      " or log-linear.", choices=PERM_MIXING)
     velocity: str = param("interstitial", "Fluid velocity in the stimulus: interstitial "
                           "(Darcy flux / porosity) or the Darcy flux itself.",
-                          choices=("interstitial", "darcy"))
+                          choices=tuple(VELOCITY_DEFINITIONS))
     resorbed_tissue: str = param("granulation", "Tissue whose properties a resorbed element "
                                  "takes for that day.", choices=("granulation", "marrow"))
 

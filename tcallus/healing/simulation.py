@@ -45,21 +45,13 @@ from ..poro.ramp import PoroelasticModel, ramp_history
 from . import geometry as geo
 from . import measures
 from .cells import CellModel, make_cell_model
-from .history_row import REPORT_REGIONS, history_row, region_fractions  # noqa: F401 - re-exported
-from .materials import (  # noqa: F401 - FRACTION_CODES re-exported (below)
-    FRACTION_CODES,
-    REGULATED_REGIONS,
-    TissueHistory,
-    element_materials,
-)
+from .history_row import history_row, region_fractions
+from .materials import REGULATED_REGIONS, TissueHistory, element_materials
 from .regulation import RegulationRule, rule_from_config
 from .stimuli import Stimuli, check_provided, mechanical_stimuli, rule_velocity
 from .tissues import TissueCode, property_arrays
 
 log = logging.getLogger(__name__)
-
-# REGULATED_REGIONS, FRACTION_CODES (now in healing.materials) and REPORT_REGIONS (now in
-# healing.history_row) stay importable from here for one release
 
 #: prefix of the tissue history's arrays in :attr:`HealingState.arrays`
 HISTORY_PREFIX = "history."

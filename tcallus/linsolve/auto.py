@@ -78,7 +78,7 @@ class AutoSolver(LinearSolver):
             else:
                 from .direct.solver import DirectSolver
 
-                self.inner = DirectSolver(threads=self.processes)
+                self.inner = DirectSolver(processes=self.processes)
             log.info("solver auto: direct predicted %.0f MB for %d unknowns",
                      self.direct_mb(system.n), system.n)
             log.info("solver auto: %s for %d unknowns", name, system.n)

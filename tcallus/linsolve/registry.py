@@ -25,7 +25,7 @@ from .base import LinearSolver
 
 #: name -> (module, class, {solver option: [solver] config key})
 _REGISTRY = {
-    "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {"threads": "processes"}),
+    "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {"processes": "processes"}),
     "jacobi-cg": ("tcallus.linsolve.cg.schur_cg", "SchurJacobiCG",
                   {"rtol": "rtol", "inner_rtol": "inner_rtol", "maxit": "max_iterations"}),
     "taichi-ldlt": ("tcallus.linsolve.direct.taichi_ldlt", "TaichiLDLTSolver", {}),

@@ -218,7 +218,9 @@ class PoroSystem:
         self._z.from_numpy(grid.z_nodes)
         self._act = ti.ndarray(ti.i32, ne)
         self._act.from_numpy(act.astype(np.int32))
-        self._mat = {k: ti.ndarray(f64, ne) for k in ("E", "nu", "perm", "alpha", "storage")}
+        #: the element kernel's material inputs: Lame constants (MPa, poro.elasticity.lame of E
+        #: and nu), permeability (mm^4/(N s)), Biot alpha, storage (1/MPa)
+        self._mat = {k: ti.ndarray(f64, ne) for k in ("lam", "mu", "perm", "alpha", "storage")}
         self._Ke = ti.ndarray(f64, (ne, 8, 8))
         self._Qe = ti.ndarray(f64, (ne, 8, 4))
         self._He = ti.ndarray(f64, (ne, 4, 4))
@@ -244,10 +246,12 @@ class PoroSystem:
     def set_materials(self, materials: ElementMaterials) -> None:
         m = materials.flat(self.grid)
         self.materials = m
+        lam, mu = m.lame()
+        values = {"lam": lam, "mu": mu, "perm": m.perm, "alpha": m.alpha, "storage": m.storage}
         for k, arr in self._mat.items():
-            arr.from_numpy(np.ascontiguousarray(getattr(m, k)))
+            arr.from_numpy(np.ascontiguousarray(values[k]))
         t0 = time.perf_counter()
-        elements.element_matrices(self._r, self._z, self._act, self._mat["E"], self._mat["nu"],
+        elements.element_matrices(self._r, self._z, self._act, self._mat["lam"], self._mat["mu"],
                                   self._mat["perm"], self._mat["alpha"], self._mat["storage"],
                                   self.stab_factor, self._Ke, self._Qe, self._He, self._Le, self._Me)
         self.K = self._sK.build(self._Ke.to_numpy())

@@ -7,6 +7,9 @@ every grid shape.
 Element (i, j) spans [r_i, r_{i+1}] x [z_j, z_{j+1}]; local nodes 0..3 are
 (i, j), (i+1, j), (i+1, j+1), (i, j+1). Local displacement dof 2a + c
 (c = 0: u_r, 1: u_z). 2x2 Gauss quadrature with ring weight 2 pi r.
+Inputs per element: the Lame constants lam_e, mu_e (MPa; from E and nu by
+:func:`tcallus.poro.elasticity.lame`, the one conversion), permeability perm
+(mm^4/(N s)), Biot alpha, storage 1/M (1/MPa).
 
 Outputs per element e (flat e = i * nz + j):
     Ke[e, 8, 8]  solid stiffness  int B^T D B dV                  (N/mm)
@@ -40,7 +43,7 @@ def _sy(a: ti.i32) -> ti.f64:
 @ti.kernel
 def element_matrices(
     r_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
-    E: F64_1D, nu: F64_1D, perm: F64_1D, alpha: F64_1D, storage: F64_1D,
+    lam_e: F64_1D, mu_e: F64_1D, perm: F64_1D, alpha: F64_1D, storage: F64_1D,
     stab_factor: ti.f64,
     Ke: F64_3D, Qe: F64_3D, He: F64_3D, Le: F64_3D, Me: F64_3D,
 ):
@@ -65,10 +68,8 @@ def element_matrices(
             hr = r_nodes[i + 1] - r0
             z0 = z_nodes[j]
             hz = z_nodes[j + 1] - z0
-            Ee = E[e]
-            ne_ = nu[e]
-            lam = Ee * ne_ / ((1.0 + ne_) * (1.0 - 2.0 * ne_))
-            mu = Ee / (2.0 * (1.0 + ne_))
+            lam = lam_e[e]
+            mu = mu_e[e]
             Ha = lam + 2.0 * mu
             # anisotropic Aguilar et al. (2008) term: beta_r = f hr^2 / H_A on
             # d/dr, beta_z = f hz^2 / H_A on d/dz

@@ -28,9 +28,9 @@ class DirectSolver(LinearSolver):
     dense fronts on the grid's nested-dissection tree
     (:mod:`tcallus.linsolve.direct.multifrontal`): no pivoting (the matrix is symmetric
     quasi-definite), one triangle stored, dense work in BLAS-3. Independent
-    subtrees go to ``threads`` processes (:mod:`tcallus.linsolve.direct.mf_team`: this one
+    subtrees go to ``processes`` processes (:mod:`tcallus.linsolve.direct.mf_team`: this one
     and worker processes sharing the factor in shared memory; threads gained
-    nothing, the per-front Python work holds the GIL): ``threads``
+    nothing, the per-front Python work holds the GIL): ``processes``
     (``solver.processes``; :meth:`tree_processes`), unless ``--processes N``
     overrides it; 0 or None: all cores from :attr:`TEAM_MIN_UNKNOWNS` unknowns
     up, else one. Measured
@@ -51,17 +51,17 @@ class DirectSolver(LinearSolver):
     METHODS = ("multifrontal", "superlu")
 
     def __init__(self, ordering: str = "nested-dissection", check_rtol: float = 1e-8,
-                 method: str = "multifrontal", threads: int | None = None):
+                 method: str = "multifrontal", processes: int | None = None):
         super().__init__()
         if ordering not in self.ORDERINGS:
             raise ValueError(f"ordering={ordering!r}; allowed: {', '.join(self.ORDERINGS)}")
         if method not in self.METHODS:
             raise ValueError(f"method={method!r}; allowed: {', '.join(self.METHODS)}")
-        if threads is not None and int(threads) < 0:
-            raise ValueError(f"threads={threads} must be >= 0 (0 = automatic)")
+        if processes is not None and int(processes) < 0:
+            raise ValueError(f"processes={processes} must be >= 0 (0 = automatic)")
         self.ordering = ordering
         self.method = method
-        self.threads = int(threads) if threads else None
+        self.processes = int(processes) if processes else None
         self.check_rtol = check_rtol
         self._perm_key = None
         self._symbolic = None
@@ -85,12 +85,12 @@ class DirectSolver(LinearSolver):
 
     def tree_processes(self, n: int) -> int:
         """Processes that factorise the tree: the command line's ``--processes``
-        (:func:`tcallus.runtime.solver_processes`), else ``threads`` if given
+        (:func:`tcallus.runtime.solver_processes`), else ``processes`` if given
         (``solver.processes``), else all cores of the process for systems of at
         least :attr:`TEAM_MIN_UNKNOWNS` unknowns, else one."""
         from ...runtime import available_cores, solver_processes
 
-        req = solver_processes(self.threads or 0)
+        req = solver_processes(self.processes or 0)
         if req is not None:
             return req
         return available_cores() if n >= self.TEAM_MIN_UNKNOWNS else 1
