@@ -132,6 +132,86 @@ def test_bridging_detection(soft_sim):
     assert not sim.bridged(fr)
 
 
+def _fractions_with_bone(sim, bone):
+    zero = np.zeros(sim.region.shape)
+    fr = {t: zero.copy() for t in ("granulation", "fibrous", "cartilage", "immature_bone",
+                                   "mature_bone", "resorbed")}
+    fr["mature_bone"] = np.where(bone, 1.0, 0.0)
+    return fr
+
+
+def test_bridging_routes_name_the_region_the_bridge_runs_through(soft_sim):
+    """Each route alone (all of its region bone), no route (nothing), and a path that
+    changes region: external callus above z = 0 into a column of the gap that reaches
+    z = 0 but not the cortex end (bridged, every single route False)."""
+    from tcallus.healing import measures
+
+    sim = soft_sim
+    R = sim.region
+    for route, code in measures.BRIDGING_ROUTES.items():
+        fr = _fractions_with_bone(sim, R == code)
+        got = measures.bridging_routes(fr, sim.regulated, R)
+        assert got == {name: name == route for name in measures.BRIDGING_ROUTES}, route
+        assert sim.bridged(fr)
+    fr = _fractions_with_bone(sim, np.zeros(R.shape, dtype=bool))
+    assert not any(measures.bridging_routes(fr, sim.regulated, R).values())
+    gap = R == geo.GAP
+    i = np.flatnonzero(gap.any(axis=1))[-1]  # the gap's outermost column, next to the callus
+    rows = np.flatnonzero(gap[i])
+    col = np.zeros_like(gap)
+    col[i, rows[:-2]] = True  # z = 0 upwards, short of the cortex end
+    ext = (R == geo.EXTERNAL_CALLUS)
+    ext[:, 0] = False  # the external callus does not reach the plane itself
+    fr = _fractions_with_bone(sim, col | ext)
+    assert sim.bridged(fr)
+    assert not any(measures.bridging_routes(fr, sim.regulated, R).values())
+    rows_ = [{"day": 0, "bridged_external": 0, "bridged_gap": 0, "bridged_internal": 0},
+             {"day": 1, "bridged_external": 0, "bridged_gap": 0, "bridged_internal": 0}]
+    assert measures.bridging_summary(rows_, 1)["bridging_path"] == ["mixed"]
+    assert measures.bridging_summary([{"day": 0, "ifs": 0.1}], None) == {
+        "bridging_routes": {}, "bridging_path": None}  # a folder from before the routes
+
+
+class InternalBone:
+    """Mature bone in the internal callus (the medullary canal), fibrous tissue
+    everywhere else: a run that can only bridge through the canal."""
+
+    name = "internal-bone"
+    stimuli = ("octahedral_shear_strain",)
+
+    def __init__(self, region):
+        self.internal = (region == geo.INTERNAL_CALLUS).ravel()
+
+    def regulate(self, stimuli):
+        from tcallus.healing.regulation import RuleResult
+        from tcallus.healing.tissues import CODE_DTYPE, TissueCode
+
+        codes = np.where(self.internal, TissueCode.MATURE_BONE, TissueCode.FIBROUS)
+        return RuleResult(codes=codes.astype(CODE_DTYPE).reshape(
+            np.shape(stimuli["octahedral_shear_strain"])), fields={})
+
+    def parameters_used(self):
+        return {"theory": self.name}
+
+
+def test_a_run_that_bridges_only_through_the_canal_reports_the_internal_route(tmp_path):
+    """summary.json: the bridging day, the path of that day ("internal") and the first
+    day of each route (internal only); history.csv: the route columns."""
+    cfg = coarse(**{"model.origin": "instant", "model.max_days": 4})
+    probe = HealingSimulation(cfg)
+    sim = HealingSimulation(cfg, rule=InternalBone(probe.region))
+    run_to_folder(cfg, tmp_path / "run", quiet=True, simulation=sim)
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["bridging_day"] is not None
+    assert s["bridging_path"] == ["internal"]
+    assert s["bridging_routes"] == {"external": None, "gap": None,
+                                    "internal": s["bridging_day"]}
+    rows = read_history(tmp_path / "run" / "history.csv")
+    assert all(r["bridged_external"] == 0 and r["bridged_gap"] == 0 for r in rows)
+    assert [r["bridged_internal"] for r in rows][s["bridging_day"]:] == [1] * (
+        len(rows) - s["bridging_day"])
+
+
 def test_run_folder_files(tmp_path):
     import meshio
 

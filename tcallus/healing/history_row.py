@@ -8,7 +8,9 @@ Columns (``R`` a region of :data:`REPORT_REGIONS`, ``T`` a tissue of
 ``R_velocity_max_um_s``, ``probe_P_gamma``, ``probe_P_velocity_um_s``
 (``probe_P_stimulus`` when the rule gives a ``stimulus`` field), ``cells_mean``,
 ``solver_iterations``, ``newton_iterations``, ``seconds_fe``, ``seconds``; the loop
-adds ``bridged``.
+adds ``bridged`` (latched from the bridging day on) and ``bridged_external``,
+``bridged_gap``, ``bridged_internal`` (that day's state of each route,
+:func:`tcallus.healing.measures.bridging_routes`).
 """
 from __future__ import annotations
 

@@ -292,6 +292,8 @@ class HealingSimulation:
         if state.bridged_day is None and self.bridged(fr):
             state.bridged_day = day
         row["bridged"] = int(state.bridged_day is not None)
+        for route, ok in measures.bridging_routes(fr, self.regulated, self.region).items():
+            row[f"bridged_{route}"] = int(ok)  # this day's state of the route
         fields = {
             **{k: state.arrays[k].copy() for k in self.cells.state_names},
             "E": mats.E.reshape(self.region.shape),

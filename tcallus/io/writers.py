@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..healing.measures import bridging_summary
 from ..healing.stimuli import UNITS as STIMULUS_UNITS
 
 log = logging.getLogger(__name__)
@@ -289,6 +290,7 @@ def summarise(rows: list[dict], bridged_day, status: str, extra: dict | None = N
         "ifs_final": float(ifs[-1]) if ifs else None,
         "day_ifs_below_0.01": below,
         "bridging_day": bridged_day,
+        **bridging_summary(rows, bridged_day),
     }
     if extra:
         out.update(extra)
