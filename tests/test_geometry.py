@@ -98,7 +98,7 @@ def test_element_count_levels():
 
 def test_origin_masks(model):
     om = model.origin_masks
-    assert set(om) == {"soft_tissue", "periosteum", "marrow", "all"}
+    assert set(om) == {"soft_tissue", "periosteum", "marrow", "all", "internal"}
     for k, m in om.items():
         assert m.shape == model.region.shape and m.any(), k
         assert not (m & ~model.cell_domain).any(), k

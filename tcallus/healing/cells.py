@@ -33,7 +33,10 @@ spread by diffusion from the origin layer, held at ``n = n_max`` there
 diffusion coefficient of :func:`diffusion_coefficient`. Origins
 (:data:`ORIGINS`): the boundary layers of :mod:`tcallus.healing.geometry`
 (paper Fig. 5), or ``"instant"``: cells everywhere from day 0 at ``n_max``,
-and nothing spreads.
+and nothing spreads. Study origins (:data:`STUDY_ORIGINS`, not the paper's):
+``"internal"``, cells held at ``n_max`` in the internal callus and the gap from
+day 0, and nothing spreads (D = 0): the test of the medullary route
+(docs/model.md, "The marrow origin").
 
 Further models: ``"proliferation"`` (paper eq. 4, mitosis and death with a
 growth factor; :mod:`tcallus.healing.proliferation`) and ``"lineages"``
@@ -53,13 +56,20 @@ from typing import Callable, Mapping, Protocol
 
 import numpy as np
 
-from .geometry import ORIGIN_LAYERS
+from .geometry import HELD_ORIGIN_REGIONS, ORIGIN_LAYERS
 from tcallus.config.registry import register_section
 from tcallus.config.schema import Section, param
 
 #: cell origins: the boundary layers of paper Fig. 5 (soft tissue, periosteum,
 #: marrow, all three) and "instant" (cells everywhere at day 0, n = n_max)
 ORIGINS = tuple(ORIGIN_LAYERS) + ("instant",)
+#: study origins, not the paper's (not among the reproduced scenarios): regions held at
+#: n_max from day 0 with nothing spreading; "internal" = the internal callus and the gap
+STUDY_ORIGINS = tuple(HELD_ORIGIN_REGIONS)
+#: the allowed values of model.origin
+ALLOWED_ORIGINS = ORIGINS + STUDY_ORIGINS
+#: origins from which nothing spreads (D = 0)
+NON_SPREADING_ORIGINS = ("instant",) + STUDY_ORIGINS
 #: the paper's diffusion coefficients (mm^2/day), section 2.3: one origin, all three
 PAPER_DIFFUSION_SINGLE = 2.37
 PAPER_DIFFUSION_ALL = 0.34
@@ -69,12 +79,13 @@ def diffusion_coefficient(origin: str, configured: float = 0.0) -> float:
     """Cell diffusion coefficient D (mm^2/day) the diffusion model uses.
 
     ``configured`` (``cells.diffusion``) if > 0; otherwise the paper's value
-    for ``origin``: 2.37 for a single origin, 0.34 for "all". 0 for "instant",
-    whatever is configured: the cells are everywhere from day 0, nothing spreads.
+    for ``origin``: 2.37 for a single origin, 0.34 for "all". 0 for "instant"
+    and the study origins ("internal"), whatever is configured: the cells are
+    where they are from day 0, nothing spreads.
     """
-    if origin not in ORIGINS:
-        raise ValueError(f"origin={origin!r}; allowed: {', '.join(ORIGINS)}")
-    if origin == "instant":
+    if origin not in ALLOWED_ORIGINS:
+        raise ValueError(f"origin={origin!r}; allowed: {', '.join(ALLOWED_ORIGINS)}")
+    if origin in NON_SPREADING_ORIGINS:
         return 0.0
     if configured > 0:
         return float(configured)
@@ -100,8 +111,9 @@ class DiffusionCells:
     """Progenitor cells by diffusion from an origin layer (paper eq. 3); state ``cells``.
 
     ``domain``: elements where cells live (callus and marrow); ``source``: the
-    origin layer, held at ``n_max``; ``None`` for the "instant" origin (cells
-    at ``n_max`` on the whole domain from day 0, no spreading). ``D`` in mm^2/day.
+    origin layer (or held region, D = 0), held at ``n_max``; ``None`` for the
+    "instant" origin (cells at ``n_max`` on the whole domain from day 0, no
+    spreading). ``D`` in mm^2/day.
     """
 
     name = "diffusion"

@@ -35,7 +35,9 @@ load acts on the cortical shaft end ``z = model_half_length``, the external
 callus surface is impermeable and, by default, the marrow end (the canal goes
 on) and the bare periosteal surface of the cortex above the callus drain
 (``p = 0``). Cell origins (Fig. 5, left): (a) the surrounding soft tissues,
-(b) the inner cambial layer of the periosteum, (c) the bone-marrow interface.
+(b) the inner cambial layer of the periosteum, (c) the bone-marrow interface;
+and, for studies (not in the paper), the held region ``"internal"``: the
+internal callus and the gap (:data:`HELD_ORIGIN_REGIONS`).
 """
 from __future__ import annotations
 
@@ -82,6 +84,10 @@ DEFAULT_DRAINED = ("marrow_end", "periosteal_surface")
 #: Cell-origin boundary layers (paper Fig. 5), the keys of ``CallusModel.origin_masks``;
 #: the origins of a run add "instant" (:data:`tcallus.healing.cells.ORIGINS`).
 ORIGIN_LAYERS = ("soft_tissue", "periosteum", "marrow", "all")
+#: Study origins that are whole regions, not boundary layers (not in the paper): name ->
+#: region codes; also keys of ``CallusModel.origin_masks``. "internal": the internal callus
+#: and the gap (the test of the medullary route, docs/model.md "The marrow origin").
+HELD_ORIGIN_REGIONS: Mapping[str, tuple[int, ...]] = {"internal": (GAP, INTERNAL_CALLUS)}
 #: Paper mesh size (Lacroix & Prendergast 2002, section 2.3), for comparison.
 PAPER_ELEMENTS = 2536
 
@@ -226,7 +232,8 @@ class CallusModel:
     cell_domain: np.ndarray
     """Elements where progenitor cells live and diffuse (gap, callus, marrow)."""
     origin_masks: dict[str, np.ndarray]
-    """Element masks of the cell origins: soft_tissue, periosteum, marrow, all."""
+    """Element masks of the cell origins: soft_tissue, periosteum, marrow, all, and the
+    held regions of :data:`HELD_ORIGIN_REGIONS` (internal)."""
     load_nodes: np.ndarray
     """Cortical shaft end ``z = L``, ``r_ci <= r <= r_co``."""
     load_faces: np.ndarray
@@ -451,6 +458,8 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
             raise InputError(f"grid too coarse: empty {k} cell origin at h/2**level = "
                              f"{_fmt(he)} mm; use a smaller h or higher level")
     origin["all"] = soft | peri | mar
+    for k, codes in HELD_ORIGIN_REGIONS.items():
+        origin[k] = np.isin(region, codes)
 
     # node sets --------------------------------------------------------------
     act_n = grid.active_nodes()

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from tcallus.config.registry import register_section
 from tcallus.config.schema import Section, param
-from tcallus.healing.cells import ORIGINS
+from tcallus.healing.cells import ALLOWED_ORIGINS
 
 __all__ = ["ModelConfig"]
 
@@ -22,7 +22,10 @@ class ModelConfig(Section):
     origin: str = param(
         "all", "Origin of the progenitor cells (paper Fig. 5): the surrounding soft tissue, "
         "the cambial layer of the periosteum, the bone-marrow interface, all three, or "
-        "'instant' (cells everywhere at day 0, n = n_max).", choices=ORIGINS)
+        "'instant' (cells everywhere at day 0, n = n_max); for studies, not the paper's: "
+        "'internal' (cells at n = n_max in the internal callus and the gap from day 0, "
+        "nothing spreads: the test of the medullary route, docs/model.md).",
+        choices=ALLOWED_ORIGINS)
     max_days: int = param(120, "Number of healing days to simulate; one iteration is one day.",
                           "days", min=1)
     level: int = param(0, "Refinement level: the near-field element size is "
