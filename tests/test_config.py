@@ -152,7 +152,7 @@ def test_misspelt_origin_suggests_marrow():
     with pytest.raises(ConfigError) as e:
         _set("model.origin=marow")
     assert str(e.value) == ("model.origin = 'marow': not one of soft_tissue, periosteum, marrow, "
-                            "all, instant (did you mean 'marrow'?)")
+                            "all, instant, internal (did you mean 'marrow'?)")
 
 
 def test_range_message_names_key_value_range_unit():

@@ -15,7 +15,8 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("run", help="run one healing simulation (default: the paper's model, all origins)")
     add_config_flags(p)
     add_compute_flags(p)
-    p.add_argument("--origin", help="cell origin: soft_tissue, periosteum, marrow, all, instant")
+    p.add_argument("--origin", help="cell origin: soft_tissue, periosteum, marrow, all, instant, "
+                   "internal (cells at n_max in the internal callus and gap, not spreading)")
     p.add_argument("--days", type=int, help="maximum number of days (model.max_days)")
     p.add_argument("--out", type=Path, help="run folder (default runs/ORIGIN-TIMESTAMP)")
     p.add_argument("--full-output", action="store_true",
