@@ -11,6 +11,11 @@ from tcallus.poro.large_strain import LargeStrain, large_strain_factory
 from tcallus.poro.ramp import NewtonOptions, ramp_history
 from tcallus.verify import large_strain as vl
 
+#: the solid laws, the neo-Hookean one in the second tier (--runslow) for the two
+#: longest checks: SVK runs in the default tier, both in CI
+SOLIDS_NH_SLOW = [pytest.param(s, marks=pytest.mark.slow) if s == "neo-hookean" else s
+                  for s in hy.SOLIDS]
+
 
 # ------------------------------------------------------------------ solid laws
 @pytest.mark.parametrize("solid", hy.SOLIDS)
@@ -49,7 +54,7 @@ def callus_state():
     return small.run(times, forces).x
 
 
-@pytest.mark.parametrize("solid", hy.SOLIDS)
+@pytest.mark.parametrize("solid", SOLIDS_NH_SLOW)
 def test_tangent_matches_finite_differences_of_the_residual(callus_state, solid):
     """The exact (non-symmetric) tangent against central differences of R at a
     large-strain state (gap strains ~ 20 %, pressures ~ 1 MPa)."""
@@ -134,7 +139,7 @@ def test_newton_converges_quadratically_at_500_N(solid, newton, caplog):
 
 
 # ------------------------------------------------------- finite-strain consolidation
-@pytest.mark.parametrize("solid", hy.SOLIDS)
+@pytest.mark.parametrize("solid", SOLIDS_NH_SLOW)
 def test_finite_strain_consolidation_converges_at_second_order(solid):
     """Settlement and base pressure histories of a 0.2 MPa ramp on E = 1 MPa (17 %
     final strain) against the independent MOL reference at the same backward-Euler
