@@ -3,7 +3,7 @@
     python bench/memory_growth.py --level 2 --days 25
 
 Prints the RSS (MB) after each day and the growth between day 5 and the last
-day; with worker processes (``--threads N``, the direct solver's tree on N
+day; with worker processes (``--threads N``: N Taichi threads and the direct solver's tree on N
 processes from level 1) also their RSS and the proportional set size (PSS:
 shared pages split between the processes) of all of them together, the
 memory the run really takes. Asserts nothing (the default suite checks the same on a coarse grid:
@@ -34,6 +34,8 @@ def main(argv=None):
     from tcallus.healing.simulation import HealingSimulation
 
     runtime.init("cpu", threads=a.threads)
+    if a.threads is not None:  # N threads: also N solver processes (the tree on N processes)
+        runtime.set_overrides(processes=a.threads)
     sim = HealingSimulation(Config.default().replace(**{"model.level": a.level, "model.origin": a.origin}))
     st = sim.initial_state()
     rss, pss = {}, {}

@@ -34,6 +34,9 @@ import json, sys, time, numpy as np
 from tcallus import runtime
 level, threads, days, solver = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 runtime.init("cpu", threads=threads)
+# N threads means N of everything: Taichi threads, the direct solver's processes, and
+# (N = 1) no background writer, as --threads N did before the flags were split
+runtime.set_overrides(processes=threads, background=threads > 1)
 from tcallus.config import Config
 from tcallus.healing.simulation import HealingSimulation
 sim = HealingSimulation(Config.default().replace(**{"model.level": level, "solver.name": solver}))

@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "opengl", "gpu")
 _state: dict = {"arch": None, "threads": None, "actual": None}
 #: the command line's --processes / --no-background-writer (None: not given)
-_overrides: dict = {"processes": None, "background": None}
+_overrides: dict = {"processes": None, "background": None, "share": None}
 
 
 def default_cache_dir() -> str:
@@ -132,22 +132,27 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def set_overrides(processes: int | None = None, background: bool | None = None) -> None:
+def set_overrides(processes: int | None = None, background: bool | None = None,
+                  share: int | None = None) -> None:
     """The command line's ``--processes`` and ``--no-background-writer`` (None:
-    not given, the config key decides) for the rest of this process."""
-    if processes is not None and int(processes) < 0:
-        raise ValueError(f"processes={processes} must be >= 0 (0 = automatic)")
+    not given, the config key decides) for the rest of this process; ``share``: a
+    study worker's share of the cores, the direct solver's processes where neither
+    the flag nor ``solver.processes`` says (None: the solver's automatic choice)."""
+    for name, n in (("processes", processes), ("share", share)):
+        if n is not None and int(n) < 0:
+            raise ValueError(f"{name}={n} must be >= 0 (0 = automatic)")
     _overrides.update(processes=None if processes is None else int(processes),
-                      background=background)
+                      background=background, share=None if share is None else int(share))
 
 
 def solver_processes(configured: int = 0) -> int | None:
     """Processes of the direct solver's elimination tree: the ``--processes``
-    flag, else ``configured`` (``solver.processes``); None (0 in both) = the
-    solver's automatic choice."""
-    n = _overrides["processes"]
-    n = configured if n is None else n
-    return int(n) if n else None
+    flag, else ``configured`` (``solver.processes``), else a study worker's share
+    of the cores; None (0 or unset in all) = the solver's automatic choice."""
+    for n in (_overrides["processes"], configured or None, _overrides["share"]):
+        if n is not None:
+            return int(n) if n else None
+    return None
 
 
 def background_writer(configured: bool = True) -> bool:

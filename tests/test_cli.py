@@ -121,7 +121,8 @@ def test_compute_flags_have_one_meaning_each(monkeypatch, tmp_path):
 
     seen = {}
     monkeypatch.setattr(runtime, "init", lambda arch, threads: seen.update(arch=arch, threads=threads))
-    monkeypatch.setattr(runtime, "_overrides", {"processes": None, "background": None})
+    monkeypatch.setattr(runtime, "_overrides", {"processes": None, "background": None,
+                                                "share": None})
     monkeypatch.setattr(runtime, "available_cores", lambda: 4)
     parse = tcli.build_parser().parse_args
 
@@ -139,6 +140,14 @@ def test_compute_flags_have_one_meaning_each(monkeypatch, tmp_path):
     assert runtime.solver_processes(2) == 2 and not runtime.background_writer(False)
     monkeypatch.setattr(runtime, "available_cores", lambda: 1)
     assert not runtime.background_writer(True)  # nothing to overlap on one core
+
+    # a study worker's share of the cores: below the flag and the key, above automatic
+    runtime.set_overrides(share=1)
+    assert runtime.solver_processes(0) == 1 and runtime.solver_processes(3) == 3
+    runtime.set_overrides(processes=2, share=1)
+    assert runtime.solver_processes(3) == 2
+    runtime.set_overrides()
+    assert runtime.solver_processes(0) is None
 
     with pytest.raises(Exception, match=r"--processes -1: must be >= 0"):
         init_runtime(parse(["run", "--processes", "-1"]), Config())

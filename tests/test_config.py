@@ -433,3 +433,17 @@ def test_config_hash_covers_only_keys_that_differ_from_the_defaults():
     assert HASH_FORMAT == 2
     # pinned: a key added later with a default must not change these
     assert D.hash() == "fb9738e5c0b5a0ebb79bccf47a1eb5eef4962122af31a9ec0c5edd01d6b6212b"
+
+
+def test_config_pickles_for_worker_processes():
+    """A Config (with its assembled cells, regulation and tissues sections) survives
+    pickle, as it must to reach a process pool or Dask worker."""
+    import pickle
+
+    c = Config.default().replace(**{"model.origin": "marrow", "tissues.cartilage.E": 12.0,
+                                    "regulation.theory": "carter",
+                                    "cells.lineages.differentiation_rate": 0.2})
+    d = pickle.loads(pickle.dumps(c))
+    assert d == c and d.hash() == c.hash()
+    assert type(d.cells).__name__ == "CellsConfig"
+

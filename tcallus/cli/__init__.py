@@ -6,7 +6,7 @@ One module per subcommand group, each registering its parsers:
 :mod:`~tcallus.cli.compare`, :mod:`~tcallus.cli.studies` (cells-study); the
 shared flags, logging and exit codes are in :mod:`~tcallus.cli.common`.
 Every subcommand that computes takes ``--arch`` and ``--threads`` (Taichi
-backend and threads; ``run`` and ``reproduce`` also ``--processes`` and
+backend and threads; ``run``, ``reproduce`` and ``cells-study`` also ``--processes`` and
 ``--no-background-writer``); only this package calls :func:`tcallus.runtime.init`.
 """
 from __future__ import annotations

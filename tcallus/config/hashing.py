@@ -4,8 +4,10 @@
 the keys whose value differs from its default (canonical values, lists as
 lists, keys sorted). A key added with a default therefore leaves every hash
 unchanged, and a configuration that sets nothing has the same hash in every
-release; changing a default changes the hash of the configurations that
-relied on it (their results change too).
+release. A changed default does not change the hash of a fresh configuration
+that relies on it, but it does change the hash recomputed for a run folder
+made before: its config.toml stores every key, so the old default now differs
+from the new one and counts as changed (the folder is not taken as finished).
 
 Folders written before this format (tcallus <= 7558555: sha256 of every key,
 defaults included) store a hash of another format: such a stored string is

@@ -58,11 +58,16 @@ def _assemble() -> tuple[type, dict[str, type]]:
         if not kids:
             built[entry.path] = entry.cls
             return entry.cls
+        # the assembled class lives in this module under a name of its own, so that
+        # pickle finds it (Config goes to worker processes); its __name__ stays the
+        # registered class's, which the error messages show
+        qualname = "_Assembled_" + entry.path.replace(".", "_")
         cls = dataclasses.make_dataclass(
             entry.cls.__name__, [(k.path.rpartition(".")[2], build(k), _field(k)) for k in kids],
             bases=(entry.cls,), frozen=True,
-            namespace={"__module__": entry.cls.__module__, "__doc__": entry.cls.__doc__,
-                       "__qualname__": entry.cls.__qualname__})
+            namespace={"__module__": __name__, "__doc__": entry.cls.__doc__,
+                       "__qualname__": qualname})
+        globals()[qualname] = cls
         built[entry.path] = cls
         return cls
 

@@ -108,6 +108,9 @@ def unknown_key(t: "KeyTable", key: str, *, is_table: bool = False) -> ConfigErr
         new = MOVED_KEYS[key]
         return ConfigError(f"{key} is now {new} (each regulation theory has its parameters in "
                            f"its own section, [{new.rpartition('.')[0]}])")
+    if key in RENAMED_KEYS:
+        return ConfigError(f"{key} is now {RENAMED_KEYS[key]} (renamed; run folders are "
+                           "migrated when read, a config file or --set must use the new name)")
     if is_table:
         return ConfigError(f"unknown section [{key}]{_suggest(key, t.section_keys)}; "
                            f"sections: {_top_sections(t)}")

@@ -10,7 +10,7 @@ A *cell model* is any object with (:class:`CellModel`)::
     parameters_used() -> dict             recorded in summary.json
 
 and optionally ``tissue_fractions(arrays) -> {name: array}`` (keys
-:data:`~tcallus.healing.regulation.FRACTION_NAMES`, element shape, summing
+:data:`~tcallus.healing.materials.FRACTION_NAMES`, element shape, summing
 to 1): a model with it (lineages) sets the tissue fractions, and through the
 rule of mixtures the materials, from its own cells instead of from the tissue
 history times ``cell_fraction``. Models without it keep the paper's path.
@@ -228,7 +228,7 @@ class CellsConfig(Section):
                                  max=0.5)
     diffusion: float = param(0.0, "Cell diffusion coefficient D; 0 selects the paper's value "
                              f"for the origin ({PAPER_DIFFUSION_SINGLE} for a single origin, "
-                             f"{PAPER_DIFFUSION_ALL} for 'all'); unused for 'instant'.",
+                             f"{PAPER_DIFFUSION_ALL} for 'all'); unused for 'instant' and 'internal'.",
                              "mm^2/day", min=0.0)
     n_max: float = param(1.0, "Maximum cell density (the source value); densities are "
                          "normalised by it.", "cells, normalised", min=0.0, min_exclusive=True)

@@ -64,30 +64,14 @@ LAW_SVK = 0
 LAW_NEO_HOOKEAN = 1
 
 
-@ti.func
-def _gi(g: ti.i32) -> ti.i32:
-    """Spatial index i (0 r, 1 z, 2 theta) of gradient component g."""
-    return ti.select(g < 2, 0, ti.select(g < 4, 1, 2))
-
-
-@ti.func
-def _gJ(g: ti.i32) -> ti.i32:
-    """Material index J (0 R, 1 Z, 2 Theta) of gradient component g."""
-    return ti.select(g == 4, 2, g % 2)
-
-
-@ti.func
-def _delta(a: ti.i32, b: ti.i32) -> ti.f64:
-    return ti.select(a == b, 1.0, 0.0)
-
-
 #: the packed lower triangle of the symmetric element stiffness: Ke[e, KE_PACKED[a, b]]
 #: is K_e[a, b] (row >= column at a(a+1)/2 + b), 36 of 64 entries
 KE_PACKED = np.array([[max(a, b) * (max(a, b) + 1) // 2 + min(a, b) for b in range(8)]
                       for a in range(8)])
 KE_PACKED_SIZE = 36
 
-#: _gi, _gJ and _delta as compile-time tables (for the static loops)
+#: compile-time tables of gradient component g (for the static loops): its spatial index
+#: i (0 r, 1 z, 2 theta), its material index J (0 R, 1 Z, 2 Theta), and the Kronecker delta
 GI = (0, 0, 1, 1, 2)
 GJ = (0, 1, 0, 1, 2)
 DELTA = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))

@@ -53,15 +53,15 @@ def ensure_runtime(arch: str = "cpu", threads: int | None = 1) -> None:
     """Initialise Taichi in this process unless already done with these settings.
 
     ``threads`` (a study worker's share of the cores; None: the caller's
-    process, left as it is) also bounds the direct solver's processes and,
-    with 1, turns the background writer off, as ``--processes`` and
-    ``--no-background-writer`` would for ``tcallus run``
+    process, left as it is) is also the direct solver's processes unless the
+    case's ``solver.processes`` sets them, and with 1 turns the background writer
+    off, as ``--no-background-writer`` would for ``tcallus run``
     (:func:`tcallus.runtime.set_overrides`)."""
     from .. import runtime
 
     runtime.init(arch=arch, threads=threads)
     if threads is not None:
-        runtime.set_overrides(processes=threads, background=threads > 1)
+        runtime.set_overrides(background=threads > 1, share=threads)
 
 
 def _folder_config_hash(folder: Path) -> str | None:
