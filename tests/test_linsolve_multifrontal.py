@@ -7,14 +7,14 @@ import pytest
 import scipy.sparse.linalg as spla
 
 from tcallus.healing import geometry as geo
-from tcallus.poro.assembly import ElementMaterials, PoroSystem
+from tcallus.poro.assembly import PoroSystem
 from tcallus.poro.dofs import BoundaryConditions
 from tcallus.linsolve.direct.multifrontal import (FactorisationError, MultifrontalFactor, Symbolic,
                                        task_roots)
 from tcallus.linsolve.base import StepSystem
 from tcallus.linsolve.direct.solver import DirectSolver
+from tcallus.verify.callus_case import contrast_materials
 
-K_SI = 1e12
 DT = 0.05
 
 
@@ -22,25 +22,11 @@ def callus_system(h=1.0, load_mode="traction", seed=None):
     """The callus model with cortex / callus / marrow contrast (1 MPa .. 20 GPa),
     void elements outside the callus; ``seed``: random per-element E and k."""
     cm = geo.build_callus_model(h=h)
-    g = cm.grid
-    reg = cm.region.ravel()
-    ne = g.n_elements
-    E, nu = np.ones(ne), np.full(ne, 0.17)
-    k, por = np.full(ne, 1e-14 * K_SI), np.full(ne, 0.8)
-    c = reg == geo.CORTEX
-    E[c], nu[c], k[c], por[c] = 20000.0, 0.3, 1e-17 * K_SI, 0.04
-    E[reg == geo.MARROW] = 2.0
-    if seed is not None:
-        rng = np.random.default_rng(seed)
-        s = ~c
-        E[s] *= 10 ** rng.uniform(0, 3, s.sum())
-        k[s] *= 10 ** rng.uniform(-2, 1, s.sum())
-    E[reg == geo.VOID] = 0.0
     bc = BoundaryConditions(fix_ur=cm.axis_nodes, fix_uz=cm.symmetry_nodes,
                             drained=cm.drained_nodes, load_mode=load_mode,
                             load_faces=cm.load_faces, load_nodes=cm.load_nodes)
-    system = PoroSystem(g, bc)
-    system.set_materials(ElementMaterials(E, nu, k, por))
+    system = PoroSystem(cm.grid, bc)
+    system.set_materials(contrast_materials(cm, seed))
     return system
 
 

@@ -7,25 +7,16 @@ import numpy as np
 import pytest
 
 from tcallus.healing import geometry as geo
-from tcallus.poro.assembly import ElementMaterials, PoroSystem
+from tcallus.poro.assembly import PoroSystem
 from tcallus.poro.dofs import BoundaryConditions, traction_load_vector
+from tcallus.verify.callus_case import contrast_materials
 
-K_SI = 1e12  # m^4/(N s) -> mm^4/(N s)
 DT = 0.5 / 3
 
 
 def callus_case(h):
     cm = geo.build_callus_model(h=h)
-    g = cm.grid
-    reg = cm.region.ravel()
-    ne = g.n_elements
-    E, nu = np.ones(ne), np.full(ne, 0.17)          # callus: 1 MPa, 0.17
-    k, por = np.full(ne, 1e-14 * K_SI), np.full(ne, 0.8)
-    c = reg == geo.CORTEX
-    E[c], nu[c], k[c], por[c] = 20000.0, 0.3, 1e-17 * K_SI, 0.04
-    E[reg == geo.MARROW] = 2.0
-    E[reg == geo.VOID] = 0.0                          # void: ignored by validation
-    mat = ElementMaterials(E, nu, k, por)
+    mat = contrast_materials(cm)
     bc = BoundaryConditions(fix_ur=cm.axis_nodes, fix_uz=cm.symmetry_nodes,
                             drained=cm.drained_nodes, load_mode="traction",
                             load_faces=cm.load_faces)

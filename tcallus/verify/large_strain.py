@@ -31,8 +31,8 @@ from ..poro.large_strain import large_strain_factory
 from ..poro.ramp import NewtonOptions, PoroelasticModel, ramp_history
 from ..poro.small_strain import LinearSmallStrain
 from . import finite_consolidation as fc
+from .callus_case import contrast_materials
 
-K_SI_TO_MM = 1e12
 #: the non-uniform grid of the patch tests (mm)
 PATCH_R = np.array([0.0, 0.13, 0.5, 0.62, 1.0])
 PATCH_Z = np.array([0.0, 0.21, 0.3, 0.77, 1.0])
@@ -119,15 +119,7 @@ def callus_model(kinematics: str, solid: str = "svk", newton: str = "modified", 
 
     cm = geo.build_callus_model(h=h)
     g = cm.grid
-    reg = cm.region.ravel()
-    ne = g.n_elements
-    E, nu = np.ones(ne), np.full(ne, 0.17)
-    k, por = np.full(ne, 1e-14 * K_SI_TO_MM), np.full(ne, 0.8)
-    c = reg == geo.CORTEX
-    E[c], nu[c], k[c], por[c] = 20000.0, 0.3, 1e-17 * K_SI_TO_MM, 0.04
-    E[reg == geo.MARROW] = 2.0
-    E[reg == geo.VOID] = 0.0
-    mat = ElementMaterials(E, nu, k, por)
+    mat = contrast_materials(cm)
     bc = BoundaryConditions(fix_ur=cm.axis_nodes, fix_uz=cm.symmetry_nodes,
                             drained=cm.drained_nodes, load_mode="traction",
                             load_faces=cm.load_faces)
