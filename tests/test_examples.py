@@ -1,7 +1,8 @@
 """Each example runs at coarse resolution and returns its result; each test pins numbers.
 
 The pinned values come from the examples' own runs at ``COARSE`` (1 mm elements, 2 days,
-small strain) on main 7558555; they are round-off stable to far better than the rel=1e-6
+the default large-strain neo-Hookean model; small strain on main 7558555 before the
+default changed); they are round-off stable to far better than the rel=1e-6
 used here, so a change of the model's answer (not of its round-off) fails them."""
 import importlib.util
 from pathlib import Path
@@ -27,8 +28,11 @@ def test_paper_scenarios(tmp_path):
     assert set(rows) == {"soft_tissue", "instant"}
     assert rows["soft_tissue"]["ifs_initial"] == pytest.approx(rows["instant"]["ifs_initial"])
     # day 0 is the same mechanics for every origin (granulation tissue everywhere)
-    assert rows["soft_tissue"]["ifs_initial"] == pytest.approx(0.1802896017, rel=1e-6)
-    assert all(r["days_run"] == 2 and r["day_ifs_below_0.01"] is None for r in rows.values())
+    assert rows["soft_tissue"]["ifs_initial"] == pytest.approx(0.153359827, rel=1e-6)
+    assert all(r["days_run"] == 2 for r in rows.values())
+    # in large strain the instant origin heals by day 2 (reproduce: day 2), soft tissue not
+    assert rows["soft_tissue"]["day_ifs_below_0.01"] is None
+    assert rows["instant"]["day_ifs_below_0.01"] == 2, rows["instant"]
     assert (tmp_path / "reproduce.json").exists() and (tmp_path / "fig6_tissue_maps.png").exists()
 
 
@@ -36,21 +40,23 @@ def test_gap_size_study(tmp_path):
     res = load("gap_size_study").main(tmp_path, gaps=(4.0, 10.0), overrides=COARSE)
     # each case is its own geometry: different initial IFS, both in a plausible range
     a, b = res[4.0]["ifs_initial"], res[10.0]["ifs_initial"]
-    assert a == pytest.approx(0.1085017603, rel=1e-6)
-    assert b == pytest.approx(0.1802896017, rel=1e-6)
+    assert a == pytest.approx(0.09998057807, rel=1e-6)
+    assert b == pytest.approx(0.153359827, rel=1e-6)
     # the 4 mm gap heals faster: its IFS is below 0.01 after two days, the 10 mm gap's not
-    assert res[4.0]["ifs_final"] == pytest.approx(0.009397369567, rel=1e-6)
-    assert res[10.0]["ifs_final"] == pytest.approx(0.1009754569, rel=1e-6)
+    assert res[4.0]["ifs_final"] == pytest.approx(0.008871104508, rel=1e-6)
+    assert res[10.0]["ifs_final"] == pytest.approx(0.07942828998, rel=1e-6)
 
 
 def test_load_study(tmp_path):
     res = load("load_study").main(tmp_path, loads=(250.0, 500.0), overrides=COARSE)
-    # linear model, same materials on day 0: IFS doubles with the load
-    assert res[500.0]["ifs_initial"] == pytest.approx(2 * res[250.0]["ifs_initial"], rel=1e-8)
-    assert res[250.0]["ifs_initial"] == pytest.approx(0.09014480087, rel=1e-6)
+    # same materials on day 0; large strain stiffens the gap with the load, so the IFS
+    # grows less than the load (1.85x for 2x; exactly 2x in small strain, test_sweep)
+    ratio = res[500.0]["ifs_initial"] / res[250.0]["ifs_initial"]
+    assert 1.7 < ratio < 1.95
+    assert res[250.0]["ifs_initial"] == pytest.approx(0.08270413236, rel=1e-6)
     # after day 0 the tissue differs with the load: the lower load heals faster
-    assert res[250.0]["ifs_final"] == pytest.approx(0.003468343512, rel=1e-6)
-    assert res[500.0]["ifs_final"] == pytest.approx(0.1009754569, rel=1e-6)
+    assert res[250.0]["ifs_final"] == pytest.approx(0.002969788541, rel=1e-6)
+    assert res[500.0]["ifs_final"] == pytest.approx(0.07942828998, rel=1e-6)
 
 
 def test_read_run_folder(tmp_path):
@@ -58,8 +64,8 @@ def test_read_run_folder(tmp_path):
     arr, path = load("read_run_folder").main(tmp_path / "load_500N", day=1)
     assert path.exists() and arr.shape == (24, 30)
     # the saved field is float32: pinned to its precision
-    assert float(np.nanmax(arr)) == pytest.approx(0.41202276945114136, rel=1e-5)
-    assert float(np.nanmean(arr)) == pytest.approx(0.04451194405555725, rel=1e-5)
+    assert float(np.nanmax(arr)) == pytest.approx(0.3517332375049591, rel=1e-5)
+    assert float(np.nanmean(arr)) == pytest.approx(0.03958389535546303, rel=1e-5)
 
 
 def test_reproduce_skips_finished_scenario_folders_on_a_rerun(tmp_path):

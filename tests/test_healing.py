@@ -31,8 +31,15 @@ def soft_sim():
 
 
 # pinned regression numbers: coarse grid (592 active elements), soft_tissue origin,
-# direct solver. Any change of the physics or numerics must update them knowingly.
+# direct solver; the default model (large strain, neo-Hookean) and the small-strain one.
+# Any change of the physics or numerics must update them knowingly.
 PINNED_SOFT = [  # day, IFS, callus cartilage, callus immature bone, gap fibrous
+    (0, 0.15335982702071965, 0.0892881634892333, 0.03346591688382938, 0.0),
+    (1, 0.11015529310164622, 0.2104001366689623, 0.06670355153972088, 6.0856843442578605e-06),
+    (2, 0.07942828998143409, 0.26696991898574124, 0.07359017875269588, 0.0013025844791867045),
+    (3, 0.06510417054789054, 0.30738608476504886, 0.08309882057903717, 0.00716574624664782),
+]
+PINNED_SOFT_SMALL = [  # the same with mechanics.kinematics = "small"
     (0, 0.1802896017410072, 0.09971197366616377, 0.016595803044849814, 0.0),
     (1, 0.12655873150467928, 0.22957297327630613, 0.03719920950527273, 6.0856843442578605e-06),
     (2, 0.10097545691652735, 0.27669219721158367, 0.04727825817332755, 0.001494619652049039),
@@ -40,10 +47,14 @@ PINNED_SOFT = [  # day, IFS, callus cartilage, callus immature bone, gap fibrous
 ]
 
 
-def test_short_run_pinned_numbers(soft_sim):
-    st = soft_sim.initial_state()
-    for day, ifs, cart, imm, fib in PINNED_SOFT:
-        r = soft_sim.advance(st)
+@pytest.mark.parametrize("kinematics", ["large", "small"])
+def test_short_run_pinned_numbers(soft_sim, kinematics):
+    sim = soft_sim if kinematics == "large" else HealingSimulation(
+        coarse(**{"model.origin": "soft_tissue", "mechanics.kinematics": "small"}))
+    pinned = PINNED_SOFT if kinematics == "large" else PINNED_SOFT_SMALL
+    st = sim.initial_state()
+    for day, ifs, cart, imm, fib in pinned:
+        r = sim.advance(st)
         assert r.day == day
         assert r.ifs == pytest.approx(ifs, rel=1e-6)
         assert r.row["callus_cartilage"] == pytest.approx(cart, rel=1e-6, abs=1e-9)
@@ -54,9 +65,9 @@ def test_short_run_pinned_numbers(soft_sim):
         # tissue fractions of callus elements sum to one
         tot = sum(r.fields[f"fraction_{t}"] for t in
                   ("granulation", "fibrous", "cartilage", "immature_bone", "mature_bone", "resorbed"))
-        assert np.allclose(tot[soft_sim.regulated], 1.0)
+        assert np.allclose(tot[sim.regulated], 1.0)
     # IFS decreases as tissue differentiates (soft tissue origin)
-    assert r.ifs < PINNED_SOFT[0][1]
+    assert r.ifs < pinned[0][1]
 
 
 def test_instant_origin_heals_fastest():
@@ -78,7 +89,7 @@ def test_paper_diffusion_coefficients():
 def _uniform_config(E, k, force=500.0):
     kw = {f"tissues.{t}.{p}": v for t in ("granulation", "marrow", "cortical_bone")
           for p, v in (("E", E), ("nu", 0.3), ("permeability", k))}
-    kw.update({"loading.peak_force": force})
+    kw.update({"loading.peak_force": force, "mechanics.kinematics": "small"})  # linear
     return coarse(**kw)
 
 

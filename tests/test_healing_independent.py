@@ -68,7 +68,7 @@ def skfem_ifs(model, force=500.0):
 
 
 def test_uniform_drained_ifs_matches_scikit_fem():
-    kw = {"model.element_size": 1.0}
+    kw = {"model.element_size": 1.0, "mechanics.kinematics": "small"}  # linear elasticity
     for t in ("granulation", "marrow", "cortical_bone"):
         kw.update({f"tissues.{t}.E": E, f"tissues.{t}.nu": NU, f"tissues.{t}.permeability": K_SI})
     sim = HealingSimulation(Config.default().replace(**kw))

@@ -283,10 +283,11 @@ def test_preflight_predicts_the_large_strain_cost():
     from tcallus.errors import InputError
     from tcallus.io import preflight
 
-    small = preflight.predict(load_config(None, []))
-    large = preflight.predict(load_config(None, ["mechanics.kinematics=large"]))
-    # measured at level 0: a large-strain day ~10x a small-strain day (mechanics ~13x)
-    assert 5 * small.seconds < large.seconds < 20 * small.seconds
+    small = preflight.predict(load_config(None, ["mechanics.kinematics=small"]))
+    large = preflight.predict(load_config(None, []))  # the default
+    assert large == preflight.predict(load_config(None, ["mechanics.kinematics=large"]))
+    # measured at level 0: a large-strain day 3-3.5x a small-strain day
+    assert 2 * small.seconds < large.seconds < 20 * small.seconds
     with pytest.raises(InputError, match="runtime.max_hours"):
         preflight.check_run(load_config(None, ["mechanics.kinematics=large",
                                                "runtime.max_hours=0.01"]))
@@ -303,10 +304,10 @@ def test_healing_day_in_large_strain_uses_the_formulation():
         r = sim.advance(sim.initial_state())
         days[kin] = r
         assert isinstance(sim.poro.formulation, LargeStrain) == (kin == "large")
-    # the default stays the small-strain model; large strain softens the day-0 IFS
-    # (measured 0.1804 small, 0.1495 SVK: the paper reports ~0.15)
+    # large strain (the default, neo-Hookean) softens the day-0 IFS (measured 0.1804
+    # small, 0.1534 neo-Hookean, 0.1495 SVK: the paper reports ~0.15)
     assert days["small"].ifs == pytest.approx(0.1804, abs=5e-4)
-    assert days["large"].ifs == pytest.approx(0.1495, abs=5e-4)
+    assert days["large"].ifs == pytest.approx(0.1534, abs=5e-4)
     assert set(days["small"].fields) == set(days["large"].fields)
 
 
@@ -401,7 +402,8 @@ def test_small_strain_state_has_no_mechanics_memory():
     from tcallus.config import load_config
     from tcallus.healing.simulation import MEMORY_PREFIX, HealingSimulation
 
-    sim = HealingSimulation(load_config(None, ["model.element_size=2.0"]))
+    sim = HealingSimulation(load_config(None, ["model.element_size=2.0",
+                                               "mechanics.kinematics=small"]))
     assert not any(k.startswith(MEMORY_PREFIX) for k in sim.initial_state().arrays)
 
 

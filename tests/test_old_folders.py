@@ -16,7 +16,10 @@ from tcallus.studies.case import folder_state, run_case
 
 OLD = Path(__file__).parent / "fixtures" / "old_run_7558555"
 #: the fixture's configuration: defaults but these
-OLD_KEYS = {"model.origin": "soft_tissue", "model.max_days": 2}
+#: the fixture's run keys, and the defaults of 7558555 that have changed since (its
+#: config.toml stores every key, so it keeps them when read now)
+OLD_KEYS = {"model.origin": "soft_tissue", "model.max_days": 2,
+            "mechanics.kinematics": "small", "mechanics.solid": "svk"}
 #: IFS of days 3 and 4 of `tcallus run --origin soft_tissue --days 12` on 7558555
 IFS_DAY_3_4 = (0.1120137184, 0.1003244103)
 

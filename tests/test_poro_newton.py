@@ -124,6 +124,11 @@ def test_the_healing_history_reports_newton_iterations():
     from tcallus.healing.simulation import HealingSimulation
     from test_healing import coarse
 
-    sim = HealingSimulation(coarse(**{"model.origin": "soft_tissue"}))
+    steps = coarse().loading.ramp_steps
+    sim = HealingSimulation(coarse(**{"model.origin": "soft_tissue",
+                                      "mechanics.kinematics": "small"}))
     row = sim.advance(sim.initial_state()).row
-    assert row["newton_iterations"] == sim.config.loading.ramp_steps  # one per ramp step
+    assert row["newton_iterations"] == steps  # linear: one per ramp step
+    sim = HealingSimulation(coarse(**{"model.origin": "soft_tissue"}))  # large strain
+    row = sim.advance(sim.initial_state()).row
+    assert steps < row["newton_iterations"] <= 3 * steps

@@ -22,7 +22,11 @@ def history(path):
 
 
 @pytest.mark.parametrize("sets, words", [
-    (["tissues.granulation.E=0.02"], ["day 0", "octahedral shear strain", "strain_limit"]),
+    (["tissues.granulation.E=0.02", "mechanics.kinematics=small"],
+     ["day 0", "octahedral shear strain", "strain_limit"]),
+    # large strain (the default): the soft callus inverts an element, the step is cut
+    # to its limit and the day fails naming the element and its region
+    (["tissues.granulation.E=0.02"], ["day 0", "non-positive Jacobian", "step cuts", "callus"]),
     (["solver.name=jacobi-cg", "solver.max_iterations=1"], ["day 0", "did not converge"]),
 ])
 def test_failure_stops_with_day_cause_and_failed_status(tmp_path, sets, words):

@@ -320,7 +320,8 @@ def test_sweep_study_example(client, tmp_path):
     mod_spec = importlib.util.spec_from_file_location("sweep_study", EX / "sweep_study.py")
     mod = importlib.util.module_from_spec(mod_spec)
     mod_spec.loader.exec_module(mod)
-    sets = ["model.element_size=1.0", "model.max_days=1", "output.figures=false"]
+    sets = ["model.element_size=1.0", "model.max_days=1", "output.figures=false",
+            "mechanics.kinematics=small"]
     res = mod.main(tmp_path / "gl", sets=sets, client=client, figures=False)
     assert len(res.rows) == 9 and res.counts.get("finished", 0) >= 6
     # 1000 N on the wider gaps may exceed the small-strain limit: recorded, not fatal

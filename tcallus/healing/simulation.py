@@ -146,6 +146,10 @@ class HealingSimulation:
         self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
                                      solver=solver_from_config(config.solver),
                                      stab_factor=config.solver.stabilisation, **kinematics)
+        if hasattr(self.poro.formulation, "element_label"):  # failures name the region
+            regions = self.region.ravel()
+            self.poro.formulation.element_label = (
+                lambda e: geo.REGION_NAMES.get(int(regions[e]), "?").replace("_", " "))
         self.volumes = self.grid.element_volumes()
 
     def parameters_used(self) -> dict:

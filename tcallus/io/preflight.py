@@ -70,10 +70,12 @@ SOLVER_COST = {
 #: linear solves, assembly s per element and Newton iteration) by mechanics.newton; at
 #: least LARGE_STRAIN_NEWTON_MIN Newton iterations a step. Measured on the level-0 callus
 #: (bench/large_strain.py): full ~2 Newton iterations and ~2 factorisations a step, ~3
-#: GMRES solves; modified 1 factorisation and ~5 solves a step; residual + tangent
-#: ~3e-6 s per element and iteration. Rounded down: lower bounds.
+#: GMRES solves; modified (the default) 1.5-2.5 factorisations a day (the day's factor
+#: kept across the ramp steps) and ~6.5 solves a step; residual + tangent ~3e-6 s per
+#: element and iteration. Rounded down: lower bounds (a large-strain day measured 3-3.5x a
+#: small-strain one at L0-L2).
 LARGE_STRAIN_NEWTON_MIN = 2
-LARGE_STRAIN_COST = {"full": (1.0, 2.0, 2e-6), "modified": (1.0, 4.0, 2e-6)}
+LARGE_STRAIN_COST = {"full": (1.0, 2.0, 2e-6), "modified": (0.15, 6.0, 2e-6)}
 #: share of the available memory / free disk a run may be predicted to use
 MEMORY_SHARE = 0.9
 DISK_SHARE = 0.95

@@ -39,14 +39,18 @@ class MechanicsConfig(Section):
 
     _prefix = "mechanics"
 
-    kinematics: str = param("small", "small: the linear small-strain biphasic model (one "
-                            "factorisation a day); large: the paper's total-Lagrangian "
+    kinematics: str = param("large", "large (the default): the paper's total-Lagrangian "
                             "formulation (finite strain, Newton-Raphson per ramp step, the "
-                            "500 N as a dead load on the reference area).",
+                            "500 N as a dead load on the reference area); small: the linear "
+                            "small-strain biphasic model (one factorisation a day, ~3x "
+                            "faster a day).",
                             choices=("small", "large"))
-    solid: str = param("svk", "Drained solid law in large strain: svk (St Venant-Kirchhoff, "
-                       "what a linear-elastic material is in a total-Lagrange code such as "
-                       "the paper's DIANA) or neo-hookean (FEBio's compressible form); both "
+    solid: str = param("neo-hookean", "Drained solid law in large strain: neo-hookean "
+                       "(the default: FEBio's compressible form, which has not inverted an "
+                       "element in any case tried) or svk (St Venant-Kirchhoff, what a "
+                       "linear-elastic material is in a total-Lagrange code such as the "
+                       "paper's DIANA; it softens in compression and inverts the cortex "
+                       "corner at level 3 and with a drained granulation tissue); both "
                        "have Table 1's E and nu as their small-strain limit.",
                        choices=("svk", "neo-hookean"))
     stimulus_strain: str = param("green-lagrange", "Strain measure of the stimuli in large "

@@ -95,6 +95,9 @@ class LargeStrain(Formulation):
             raise ValueError(f"mechanics.preconditioner_precision={preconditioner_precision!r}; "
                              f"allowed: {', '.join(PRECISIONS)}")
         self.preconditioner_precision = preconditioner_precision
+        #: optional name of an element's place (flat element index -> e.g. "gap"), set by
+        #: the model that knows its regions; used in the failure messages
+        self.element_label = None
         self.system = system
         self.unit_load = unit_load
         self.solid = solid
@@ -245,12 +248,14 @@ class LargeStrain(Formulation):
                                       f"{self.describe_element(e)}")
 
     def describe_element(self, e: int) -> str:
-        """'element (i, j) at r = .. mm, z = .. mm' of the flat element index e."""
+        """'element (i, j) [of the <label>] at r = .. mm, z = .. mm' of the flat element
+        index e (the label from :attr:`element_label`, where set)."""
         g = self.system.grid
         i, j = divmod(int(e), g.nz)
         rc = 0.5 * (g.r_nodes[i] + g.r_nodes[i + 1])
         zc = 0.5 * (g.z_nodes[j] + g.z_nodes[j + 1])
-        return f"element ({i}, {j}) at r = {rc:.2f} mm, z = {zc:.2f} mm"
+        where = f" of the {self.element_label(int(e))}" if self.element_label else ""
+        return f"element ({i}, {j}){where} at r = {rc:.2f} mm, z = {zc:.2f} mm"
 
     def worst_element(self, r: np.ndarray) -> str:
         """The element where the residual is largest (relative to its block scale)."""
