@@ -103,3 +103,34 @@ def test_direct_solver_precondition(factor):
     x2 = solver.solve(b)
     xs2 = solver.precondition(b, single=True)
     assert np.linalg.norm(xs2 - x2) / np.linalg.norm(x2) < SINGLE_RTOL
+
+
+@pytest.mark.parametrize("n_tasks", [1, 4])
+def test_double_solve_is_the_python_solve_to_round_off(factor, n_tasks):
+    """The compiled substitution in float64 (the direct solver's own solves below 50k
+    unknowns) is the Python + BLAS solve in another summation order."""
+    _, A, sym, mf = factor
+    sub = Substitution(sym, n_tasks=n_tasks)
+    sub.load(mf.buf, "double")
+    assert sub.factors["double"][1] is mf.buf or np.shares_memory(sub.factors["double"][1], mf.buf)
+    for seed in range(3):
+        b = _rhs(sym.n, seed)
+        x64 = mf._solve(b)
+        x = sub.solve(b, "double")
+        assert np.linalg.norm(x - x64) / np.linalg.norm(x64) < 1e-12
+        assert np.array_equal(x, sub.solve(b, "double"))  # reproducible
+    with pytest.raises(ValueError, match="single or double"):
+        sub.load(mf.buf, "half")
+
+
+def test_direct_solver_solves_with_the_compiled_double_substitution(factor):
+    system, A, _, _ = factor
+    solver = DirectSolver()
+    solver.prepare(system.step_system(DT))
+    b = _rhs(A.shape[0], 5)
+    x = solver.solve(b)
+    assert "double" in solver._subst.factors  # the compiled path was taken
+    solver.compiled_solves = False
+    x_py = solver.solve(b)
+    assert np.linalg.norm(x - x_py) / np.linalg.norm(x_py) < 1e-12
+    assert np.linalg.norm(solver._A @ x - b) / np.linalg.norm(b) < 1e-10

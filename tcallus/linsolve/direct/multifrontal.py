@@ -40,6 +40,8 @@ Python work holds the GIL); worker processes (``team``,
 """
 from __future__ import annotations
 
+import functools
+
 import logging
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -85,13 +87,19 @@ def _runs(m: np.ndarray) -> list[tuple[int, int, int]]:
     return [(int(a), int(m[a]), int(e - a)) for a, e in zip(starts, ends)]
 
 
+@functools.lru_cache(maxsize=4096)
 def _packed_lower(s: int, ld: int) -> np.ndarray:
     """Flat Fortran-order indices (leading dimension ``ld``) of the lower
-    triangle of an s x s block, column by column: LAPACK's packed 'L' order."""
+    triangle of an s x s block, column by column: LAPACK's packed 'L' order.
+    Cached per (s, ld) in this process (read-only; the fronts' shapes repeat every
+    factorisation, and building the index took ~15 % of a level-0 factorisation)."""
     lengths = s - np.arange(s)
     starts = np.arange(s) * (ld + 1)  # the diagonal entries
     first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    return np.repeat(starts - first, lengths) + np.arange(s * (s + 1) // 2)
+    idx = np.repeat(starts - first, lengths) + np.arange(s * (s + 1) // 2)
+    idx = idx.astype(np.int32 if ld * ld < 2 ** 31 else np.int64)
+    idx.flags.writeable = False
+    return idx
 
 
 def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:

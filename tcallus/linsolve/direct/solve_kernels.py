@@ -66,14 +66,18 @@ def substitute(b: F64_1D, x: F64_1D, y: F64_1D, order: I32_1D, fwd: ARR, buf: AR
                own_start: I32_1D,
                own_size: I32_1D, fac_off: I64_1D, bnd_ptr: I32_1D, bnd_pos: I32_1D,
                top_index: I32_1D, task_first: I32_1D, task_end: I32_1D, tops: I32_1D,
-               top_pos: I32_1D, sign: F64_1D, acc: F64_2D, delta: F64_2D):
+               top_pos: I32_1D, sign: F64_1D, acc: F64_2D, delta: F64_2D,
+               serial: ti.template()):
     """x = A^-1 b: y = b in elimination order; forward substitution of the tasks (in
     parallel), then in one thread the deltas subtracted in task order and the top
     fronts forward; the signs J; the top fronts backward (one thread), the tasks
-    backward (in parallel); x = y in the original order."""
+    backward (in parallel); x = y in the original order. ``serial`` (one task): every
+    loop in this thread, which saves the thread pool's dispatch (~0.1 ms a parallel
+    loop on the 2-core machine, against ~2 ms for the whole solve at L0)."""
+    ti.loop_config(serialize=serial)
     for i in range(y.shape[0]):
         y[i] = b[order[i]]
-    ti.loop_config(block_dim=1)
+    ti.loop_config(block_dim=1, serialize=serial)
     for t in range(task_first.shape[0]):
         for k in range(delta.shape[1]):
             delta[t, k] = 0.0
@@ -88,6 +92,7 @@ def substitute(b: F64_1D, x: F64_1D, y: F64_1D, order: I32_1D, fwd: ARR, buf: AR
         for m in range(tops.shape[0]):
             _forward_front_rows(tops[m], 0, 0, y, fwd, own_start, own_size, fac_off,
                                 bnd_ptr, bnd_pos, top_index, delta)
+    ti.loop_config(serialize=serial)
     for i in range(y.shape[0]):
         y[i] *= sign[i]
     ti.loop_config(serialize=True)
@@ -95,11 +100,12 @@ def substitute(b: F64_1D, x: F64_1D, y: F64_1D, order: I32_1D, fwd: ARR, buf: AR
         for mm in range(tops.shape[0]):
             _backward_front(tops[tops.shape[0] - 1 - mm], 0, y, buf, own_start, own_size,
                             fac_off, bnd_ptr, bnd_pos, acc)
-    ti.loop_config(block_dim=1)
+    ti.loop_config(block_dim=1, serialize=serial)
     for t in range(task_first.shape[0]):
         for ff in range(task_end[t] - task_first[t]):
             _backward_front(task_end[t] - 1 - ff, t, y, buf, own_start, own_size, fac_off,
                             bnd_ptr, bnd_pos, acc)
+    ti.loop_config(serialize=serial)
     for i in range(y.shape[0]):
         x[order[i]] = y[i]
 
@@ -149,6 +155,19 @@ def row_layout(buf: F64_1D, fwd: ti.types.ndarray(dtype=ti.f32, ndim=1), own_siz
     """fwd = the factor ``buf`` rounded to float32 in the row layout of the forward
     substitution: per front (same offsets) its own triangle packed row by row (row i:
     L[i, 0..i]), then L21 row by row (b x s, C order)."""
+    _row_layout(buf, fwd, own_size, fac_off, bnd_ptr, ti.f32)
+
+
+@ti.kernel
+def row_layout_double(buf: F64_1D, fwd: F64_1D, own_size: I32_1D, fac_off: I64_1D,
+                      bnd_ptr: I32_1D):
+    """:func:`row_layout` in float64 (the double-precision compiled solve)."""
+    _row_layout(buf, fwd, own_size, fac_off, bnd_ptr, ti.f64)
+
+
+@ti.func
+def _row_layout(buf: ti.template(), fwd: ti.template(), own_size: ti.template(),
+                fac_off: ti.template(), bnd_ptr: ti.template(), dt: ti.template()):
     for f in range(own_size.shape[0]):
         s = own_size[f]
         o = fac_off[f]
@@ -156,8 +175,8 @@ def row_layout(buf: F64_1D, fwd: ti.types.ndarray(dtype=ti.f32, ndim=1), own_siz
         for j in range(s):
             c = o + j * s - j * (j - 1) // 2
             for i in range(j, s):
-                fwd[o + i * (i + 1) // 2 + j] = ti.cast(buf[c + i - j], ti.f32)
+                fwd[o + i * (i + 1) // 2 + j] = ti.cast(buf[c + i - j], dt)
         o2 = o + s * (s + 1) // 2
         for j in range(s):
             for i in range(b):
-                fwd[o2 + i * s + j] = ti.cast(buf[o2 + j * b + i], ti.f32)
+                fwd[o2 + i * s + j] = ti.cast(buf[o2 + j * b + i], dt)

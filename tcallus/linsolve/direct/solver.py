@@ -74,7 +74,7 @@ class DirectSolver(LinearSolver):
         self._team_closer = None
         #: the compiled substitution with the single-precision factor, and whose it is
         self._subst = None
-        self._single_of = None
+        self._loaded_of: dict = {}
 
     #: below this many unknowns the tree is factorised in one process by default
     #: (L0, 7k unknowns: the processes' start ~0.7 s and per-solve hand-offs ~1 ms
@@ -82,6 +82,11 @@ class DirectSolver(LinearSolver):
     TEAM_MIN_UNKNOWNS = 20_000
     #: the solves go through the team from this many unknowns (L1: ~1.0x, L2: 1.3-1.4x)
     TEAM_SOLVE_MIN_UNKNOWNS = 50_000
+    #: the solves of a factor held in this process by the compiled substitution in
+    #: float64 (:mod:`.substitution`; CPU backend) instead of the Python + BLAS front
+    #: loop: the same arithmetic in another order (results agree to round-off, the
+    #: residual check is unchanged); False: the Python solve (bench/substitution.py)
+    compiled_solves = True
 
     def tree_processes(self, n: int) -> int:
         """Processes that factorise the tree: the command line's ``--processes``
@@ -226,6 +231,8 @@ class DirectSolver(LinearSolver):
                     self._mf.team = None
                     self._team_failed = True
                     self.close()
+            if self.compiled_solves and _on_cpu():
+                return self._compiled_solve(rhs, "double")
             return self._mf.solve(rhs)
         if self._perm is None:
             return self._lu.solve(rhs)
@@ -240,15 +247,15 @@ class DirectSolver(LinearSolver):
         the compiled substitution (:mod:`.substitution`): measured at L2 about half
         the time of the Python solve in double, relative error ~1e-7."""
         if self._mf is not None and single:
-            from ...runtime import current_arch
-
             # on a GPU backend the serial substitution loops and the host-to-device
             # copy of the factor per call would cost more than they save
-            if current_arch() in (None, "cpu"):
-                return self._single_solve(rhs)
+            if _on_cpu():
+                return self._compiled_solve(rhs, "single")
         return self._apply(rhs)
 
-    def _single_solve(self, rhs):
+    def _compiled_solve(self, rhs, precision: str):
+        """The compiled substitution (:mod:`.substitution`) with the current factor in
+        ``precision``; the factor's layouts are made once per factorisation."""
         from .substitution import Substitution
 
         sym = self._symbolic
@@ -256,11 +263,11 @@ class DirectSolver(LinearSolver):
             # one task: on the 2-vCPU machine 2 and 8 tasks ran no faster (19.4 ms at L2
             # with 1, 2 and 8; the substitution is bound by memory traffic)
             self._subst = Substitution(sym, n_tasks=1)
-            self._single_of = None
-        if self._single_of is not self._mf:  # a new factorisation: round it once
-            self._subst.load(self._mf.buf)
-            self._single_of = self._mf
-        return self._subst.solve(rhs)
+            self._loaded_of = {}
+        if self._loaded_of.get(precision) is not self._mf:  # a new factorisation
+            self._subst.load(self._mf.buf, precision)
+            self._loaded_of[precision] = self._mf
+        return self._subst.solve(rhs, precision)
 
     def _solve(self, rhs, x0):
         bn = np.linalg.norm(rhs)
@@ -284,6 +291,12 @@ class DirectSolver(LinearSolver):
             raise SolverError(f"direct: relative residual {res:.2e} > 1e-6 (ill-conditioned "
                               "system: check for extreme material contrasts)")
         return x, 0
+
+
+def _on_cpu() -> bool:
+    from ...runtime import current_arch
+
+    return current_arch() in (None, "cpu")
 
 
 def _hints(system):

@@ -55,31 +55,55 @@ class Substitution:
         self.delta = np.zeros((max(len(roots), 1), max(self.top_pos.size, 1)))
         self.y = np.zeros(sym.n)
         self.order = np.asarray(sym.order, dtype=np.int32)
-        #: the factor in single precision: column layout (backward), row layout (forward)
-        self.bwd: np.ndarray | None = None
-        self.fwd: np.ndarray | None = None
+        #: the factor per precision ("single", "double"): (row layout for the forward
+        #: substitution, column layout for the backward one)
+        self.factors: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    def load(self, buf: np.ndarray) -> None:
-        """Round the factor values ``buf`` (float64, laid out as
-        :class:`~tcallus.linsolve.direct.multifrontal.MultifrontalFactor`'s buffer) to
-        float32 twice: in the column layout of the buffer (the backward substitution)
-        and in the row layout of the forward one (:func:`~.solve_kernels.row_layout`),
-        so that both run as dot products over contiguous entries."""
+    @property
+    def bwd(self) -> np.ndarray | None:
+        """The single-precision factor in the column layout (None before :meth:`load`)."""
+        return self.factors.get("single", (None, None))[1]
+
+    @property
+    def fwd(self) -> np.ndarray | None:
+        """The single-precision factor in the row layout (None before :meth:`load`)."""
+        return self.factors.get("single", (None, None))[0]
+
+    def load(self, buf: np.ndarray, precision: str = "single") -> None:
+        """Take the factor values ``buf`` (float64, laid out as
+        :class:`~tcallus.linsolve.direct.multifrontal.MultifrontalFactor`'s buffer).
+        ``"single"``: rounded to float32 twice, in the column layout of the buffer (the
+        backward substitution) and in the row layout of the forward one
+        (:func:`~.solve_kernels.row_layout`), so that both run as dot products over
+        contiguous entries. ``"double"``: ``buf`` itself (referenced, not copied) for
+        the backward substitution and a float64 copy in the row layout."""
         n = self.symbolic.factor_entries
-        if self.bwd is None or self.bwd.size != n:
-            self.bwd = np.empty(n, dtype=np.float32)
-            self.fwd = np.empty(n, dtype=np.float32)
-        sk.to_single(np.ascontiguousarray(buf, dtype=np.float64), self.bwd)
-        sk.row_layout(np.ascontiguousarray(buf, dtype=np.float64), self.fwd, self.own_size,
-                      self.fac_off, self.bnd_ptr)
+        src = np.ascontiguousarray(buf, dtype=np.float64)
+        if precision == "single":
+            fwd, bwd = self.factors.get("single", (None, None))
+            if bwd is None or bwd.size != n:
+                fwd, bwd = np.empty(n, dtype=np.float32), np.empty(n, dtype=np.float32)
+            sk.to_single(src, bwd)
+            sk.row_layout(src, fwd, self.own_size, self.fac_off, self.bnd_ptr)
+        elif precision == "double":
+            fwd = self.factors.get("double", (None, None))[0]
+            if fwd is None or fwd.size != n:
+                fwd = np.empty(n, dtype=np.float64)
+            bwd = src
+            sk.row_layout_double(src, fwd, self.own_size, self.fac_off, self.bnd_ptr)
+        else:
+            raise ValueError(f"precision={precision!r}: single or double")
+        self.factors[precision] = (fwd, bwd)
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        """x ~ A^-1 b with the loaded single-precision factor (sums in float64)."""
-        if self.bwd is None:
-            raise RuntimeError("Substitution.solve before load()")
+    def solve(self, b: np.ndarray, precision: str = "single") -> np.ndarray:
+        """x ~ A^-1 b with the loaded factor of ``precision`` (sums in float64)."""
+        if precision not in self.factors:
+            raise RuntimeError(f"Substitution.solve({precision!r}) before load()")
+        fwd, bwd = self.factors[precision]
         x = np.empty(self.symbolic.n)
         sk.substitute(np.ascontiguousarray(b, dtype=np.float64), x, self.y, self.order,
-                      self.fwd, self.bwd, self.own_start, self.own_size, self.fac_off,
+                      fwd, bwd, self.own_start, self.own_size, self.fac_off,
                       self.bnd_ptr, self.bnd_pos, self.top_index, self.task_first,
-                      self.task_end, self.tops, self.top_pos, self.sign, self.acc, self.delta)
+                      self.task_end, self.tops, self.top_pos, self.sign, self.acc, self.delta,
+                      self.task_first.size <= 1)
         return x
