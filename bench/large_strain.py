@@ -19,7 +19,9 @@ factorisation at each ramp step, refactorised earlier by cost), ``large-modified
 more than a new one), ``large-nh`` (neo-Hookean, the default), ``large-double`` (the
 default with the preconditioner's solves in double precision instead of single:
 ``mechanics.preconditioner_precision = "double"``), ``large-r7`` / ``-r9`` / ``-r12``
-(the default refactorising once a GMRES solve needs more than 7 / 9 / 12 iterations), ``large-modified-v0``
+(the default refactorising once a GMRES solve needs more than 7 / 9 / 12 iterations), ``small-python-solves`` (the
+small-strain model with the direct solver's solves in Python + BLAS instead of the compiled
+float64 substitution, the default before issue 22), ``large-modified-v0``
 (the default before the day-to-day predictor, the finishing Krylov tolerance and the
 day-long factor: a factorisation per ramp step).
 
@@ -76,6 +78,17 @@ VARIANTS = {
 }
 
 
+# the large-strain variants above are St Venant-Kirchhoff unless they name the law (the
+# default law is neo-Hookean since issue 22; these rows measured SVK before)
+for _v in VARIANTS.values():
+    if _v.get("mechanics.kinematics") == "large":
+        _v.setdefault("mechanics.solid", "svk")
+# the small-strain model with the direct solver's solves in Python + BLAS (before the
+# compiled float64 substitution)
+VARIANTS["small-python-solves"] = {"mechanics.kinematics": "small",
+                                   "direct": {"compiled_solves": False}}
+
+
 def _snap(sim) -> dict:
     s = sim.poro.solver
     st = dict(getattr(s, "stats", {}))
@@ -93,6 +106,7 @@ class _Case:
 
         opts = dict(VARIANTS[name])
         form = opts.pop("form", {})
+        direct = opts.pop("direct", {})
         cfg = Config.default().replace({"model.level": level, **opts})
         self.level, self.name = level, name
         t0 = time.perf_counter()
@@ -101,6 +115,9 @@ class _Case:
             setattr(sim.poro.formulation, k, v)
         self.state = sim.initial_state()
         self.r0 = sim.advance(self.state)  # day 0: compile, symbolic analysis
+        solver = getattr(sim.poro.solver, "inner", sim.poro.solver)  # auto: chosen on day 0
+        for k, v in direct.items():
+            setattr(solver, k, v)
         self.day0_s = time.perf_counter() - t0
         for _ in range(warm_days):  # day 1 compiles the cell-diffusion kernels
             sim.advance(self.state)
