@@ -27,7 +27,8 @@ def history(path):
     # large strain (the default): the soft callus inverts an element, the step is cut
     # to its limit and the day fails naming the element and its region
     (["tissues.granulation.E=0.02"], ["day 0", "non-positive Jacobian", "step cuts", "callus"]),
-    (["solver.name=jacobi-cg", "solver.max_iterations=1"], ["day 0", "did not converge"]),
+    (["solver.name=jacobi-cg", "solver.max_iterations=1", "mechanics.kinematics=small"],
+     ["day 0", "did not converge"]),
 ])
 def test_failure_stops_with_day_cause_and_failed_status(tmp_path, sets, words):
     out = tmp_path / "run"
@@ -45,7 +46,10 @@ def test_failure_stops_with_day_cause_and_failed_status(tmp_path, sets, words):
 
 
 def test_strain_explosion_names_the_region(tmp_path):
-    r = run(*BASE, "--days", "1", "--out", str(tmp_path / "r"), "--set", "tissues.granulation.E=0.02")
+    # the strain-limit path (small strain); the large-strain failure names its region in
+    # test_failure_stops_with_day_cause_and_failed_status
+    r = run(*BASE, "--days", "1", "--out", str(tmp_path / "r"), "--set", "tissues.granulation.E=0.02",
+            "--set", "mechanics.kinematics=small")
     assert any(name in r.stderr for name in ("gap", "external callus", "internal callus")), r.stderr
 
 

@@ -36,6 +36,17 @@ def reference(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def short_reference(tmp_path_factory):
+    """A finished 3-day run (the default-tier tests of refusals need no long run)."""
+    out = tmp_path_factory.mktemp("short") / "run"
+    args = [a if a != "30" else "3" for a in ARGS]
+    r = subprocess.run(cli("run", *args, "--out", str(out)), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
 @pytest.mark.slow
 def test_sigkill_then_resume_matches_uninterrupted(reference, tmp_path):
     _kill_resume_compare(reference, tmp_path, ARGS, 30)
@@ -113,8 +124,8 @@ def _kill_resume_compare(reference, tmp_path, args, days):
                 np.testing.assert_array_equal(za[k], zb[k], err_msg=f"{name}:{k}")
 
 
-def test_resume_with_changed_config_is_refused(reference, tmp_path):
-    r = subprocess.run(cli("run", "--resume", str(reference), "--set",
+def test_resume_with_changed_config_is_refused(short_reference, tmp_path):
+    r = subprocess.run(cli("run", "--resume", str(short_reference), "--set",
                            "regulation.prendergast.a=0.05"),
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 2
@@ -122,19 +133,19 @@ def test_resume_with_changed_config_is_refused(reference, tmp_path):
     assert "Traceback" not in r.stderr
 
 
-def test_resume_of_corrupt_checkpoint_is_refused(reference, tmp_path):
+def test_resume_of_corrupt_checkpoint_is_refused(short_reference, tmp_path):
     import shutil
 
     out = tmp_path / "copy"
-    shutil.copytree(reference, out)
+    shutil.copytree(short_reference, out)
     (out / "state" / "checkpoint.npz").write_bytes(b"not a zip file")
     r = subprocess.run(cli("run", "--resume", str(out)), capture_output=True, text=True, timeout=600)
     assert r.returncode == 2
     assert "corrupt checkpoint" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_existing_run_folder_is_not_overwritten(reference):
-    r = subprocess.run(cli("run", *ARGS, "--out", str(reference)), capture_output=True, text=True,
+def test_existing_run_folder_is_not_overwritten(short_reference):
+    r = subprocess.run(cli("run", *ARGS, "--out", str(short_reference)), capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 2
     assert "--resume" in r.stderr

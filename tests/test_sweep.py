@@ -302,7 +302,10 @@ def test_failed_case_is_recorded_and_retried_on_rerun(client, tmp_path):
     from tcallus.sweep import read_results, run_sweep
 
     spec = parse_sweep({"sweep": {"mode": "list"}, "base": dict(COARSE, **{"model.max_days": 2}),
-                        "cases": [{"geometry.gap": 6.0}, {"tissues.granulation.E": 1e-4}]})
+                        # small strain: the failure is the strain limit on day 0, at
+                        # once (large strain cuts the steps first, ~10 s of the test)
+                        "cases": [{"geometry.gap": 6.0}, {"tissues.granulation.E": 1e-4,
+                                                          "mechanics.kinematics": "small"}]})
     out = tmp_path / "s"
     res = run_sweep(spec, out, client=client, quiet=True, figures=False)
     assert [r["status"] for r in res.rows] == ["finished", "failed"]
