@@ -20,14 +20,10 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ..grid import AxisymGrid
-from ..poro.assembly import ElementMaterials
-from ..poro.dofs import BoundaryConditions
-from ..poro.ramp import PoroelasticModel
 from . import analytic as an
+from .models import K_SI_TO_MM, confined_model, unconfined_model
 
 log = logging.getLogger(__name__)
-K_SI_TO_MM = 1e12  # m^4/(N s) -> mm^4/(N s)
 
 
 @dataclass
@@ -57,30 +53,6 @@ def history_error(num, ex) -> float:
 def _lame(E, nu):
     lam, mu = an.lame(E, nu)
     return lam, mu, lam + 2 * mu
-
-
-# --------------------------------------------------------------------- models
-def confined_model(p: dict) -> tuple[PoroelasticModel, AxisymGrid]:
-    h = p["size"]
-    g = AxisymGrid(np.linspace(0.0, 0.1 * h, 3), np.linspace(0.0, h, int(p["grid"]) + 1))
-    faces = np.zeros((g.nr, g.nz), bool)
-    faces[:, -1] = True
-    bc = BoundaryConditions(fix_ur=g.boundary_nodes("axis") | g.boundary_nodes("outer"),
-                            fix_uz=g.boundary_nodes("bottom"), drained=g.boundary_nodes("top"),
-                            load_mode="traction", load_faces=faces)
-    m = ElementMaterials.uniform(g, E=p["E"], nu=p["nu"], perm=p["k"] * K_SI_TO_MM)
-    return PoroelasticModel(g, bc, m, solver=p["solver"], stab_factor=p["stab_factor"]), g
-
-
-def unconfined_model(p: dict) -> tuple[PoroelasticModel, AxisymGrid]:
-    a = p["size"]
-    n = int(p["grid"])
-    g = AxisymGrid(np.linspace(0.0, a, n + 1), np.linspace(0.0, 0.5 * a, max(2, n // 4) + 1))
-    bc = BoundaryConditions(fix_ur=g.boundary_nodes("axis"), fix_uz=g.boundary_nodes("bottom"),
-                            drained=g.boundary_nodes("outer"), load_mode="rigid",
-                            load_nodes=g.boundary_nodes("top"))
-    m = ElementMaterials.uniform(g, E=p["E"], nu=p["nu"], perm=p["k"] * K_SI_TO_MM)
-    return PoroelasticModel(g, bc, m, solver=p["solver"], stab_factor=p["stab_factor"]), g
 
 
 def _step_times(tau: float, steps: int, t_end: float) -> np.ndarray:
@@ -273,3 +245,9 @@ from .large_strain import LARGE_STRAIN_CASES  # noqa: E402
 
 CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
               for name, (fn, extra) in LARGE_STRAIN_CASES.items()})
+
+# the hexahedral element on its own (3D structured grid): tcallus.verify.column3d
+from .column3d import HEX_CASES  # noqa: E402
+
+CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
+              for name, (fn, extra) in HEX_CASES.items()})

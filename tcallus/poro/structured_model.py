@@ -1,0 +1,187 @@
+"""The small-strain biphasic u-p model on a 3D :class:`~tcallus.grids.structured.StructuredGrid`
+with the hexahedral Q1-Q1 element (:mod:`tcallus.poro.hex8`).
+
+The same discrete model as the axisymmetric one (:mod:`tcallus.poro.assembly`,
+:mod:`tcallus.poro.ramp`): per backward-Euler step from (u_n, p_n) to t,
+
+    [ K      -Q ] [u]   [ F(t)                       ]
+    [ -Q^T   -C ] [p] = [ -Q^T u_n - (L + M) p_n     ],   C = dt H + L + M,
+
+symmetric quasi-definite, handed to a linear solver of :mod:`tcallus.linsolve` as a
+:class:`~tcallus.linsolve.base.StepSystem`. Boundary conditions by grid face
+(``(axis, side)``, axis 0..2, side 0 low / 1 high): fixed displacement components
+(homogeneous), drained faces (p = 0) and uniform tractions. Units: mm, N, MPa, s;
+permeability in mm^4/(N s).
+
+This is the engine's first 3D model: it verifies the element on its own (patch test,
+confined consolidation, :mod:`tcallus.verify.column3d`) before the 3D callus model is
+built on it. The solver defaults to the direct solver with SuperLU (COLAMD), since the
+nested-dissection tree of the multifrontal solver is 2D only so far.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..grids.structured import StructuredGrid
+from ..linsolve.base import LinearSolver, StepSystem
+from .elasticity import lame
+
+Face = tuple[int, int]
+
+
+@dataclass
+class StructuredBC:
+    """Boundary conditions by grid face: ``fixed`` {face: displacement components held at
+    0}, ``drained`` faces (p = 0), ``traction`` [(face, component, MPa)] (a uniform
+    traction on the face along +component, scaled by the load factor of a step)."""
+
+    fixed: Mapping[Face, Sequence[int]] = field(default_factory=dict)
+    drained: Sequence[Face] = ()
+    traction: Sequence[tuple[Face, int, float]] = ()
+
+
+class StructuredPoroModel:
+    """Assembled u-p model on a 3D structured grid (module docstring).
+
+    Materials per element (arrays of ``grid.n_elements`` or scalars): ``E`` (MPa), ``nu``,
+    ``perm`` (mm^4/(N s)), ``alpha``, ``storage`` (1/MPa).
+    """
+
+    def __init__(self, grid: StructuredGrid, bc: StructuredBC, *, E, nu, perm, alpha=1.0,
+                 storage=0.0, stab_factor: float = 0.25, solver: LinearSolver | None = None):
+        if grid.ndim != 3:
+            raise ValueError(f"StructuredPoroModel: a {grid.ndim}-D grid; the hexahedral "
+                             "element needs 3 (the 2D model is tcallus.poro.ramp.PoroelasticModel)")
+        if stab_factor < 0:
+            raise ValueError(f"stab_factor={stab_factor} must be >= 0")
+        self.grid = grid
+        self.bc = bc
+        ne = grid.n_elements
+
+        def per_element(v, name):
+            a = np.broadcast_to(np.asarray(v, dtype=float), (ne,)).copy()
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"StructuredPoroModel: {name} has non-finite values")
+            return a
+
+        self.E, self.nu = per_element(E, "E"), per_element(nu, "nu")
+        self.perm, self.alpha = per_element(perm, "perm"), per_element(alpha, "alpha")
+        self.storage = per_element(storage, "storage")
+        self.stab_factor = float(stab_factor)
+        if solver is None:
+            from ..linsolve.direct.solver import DirectSolver
+
+            solver = DirectSolver(ordering="colamd")
+        self.solver = solver
+        self._assemble()
+        self._dofs()
+
+    # assembly ---------------------------------------------------------------
+    def element_matrices(self) -> dict[str, np.ndarray]:
+        """Ke (ne, 24, 24), Qe (ne, 24, 8), He, Le, Me (ne, 8, 8) from the Taichi kernel."""
+        from ..runtime import ensure_init
+        from . import hex8
+
+        ensure_init()
+        g = self.grid
+        ne = g.n_elements
+        lam, mu = lame(self.E, self.nu)
+        out = {"Ke": np.zeros((ne, 24, 24)), "Qe": np.zeros((ne, 24, 8))}
+        for k in ("He", "Le", "Me"):
+            out[k] = np.zeros((ne, 8, 8))
+        hex8.element_matrices(*g.axes, g.active.ravel().astype(np.int32),
+                              np.ascontiguousarray(lam, dtype=float),
+                              np.ascontiguousarray(mu, dtype=float), self.perm, self.alpha,
+                              self.storage, self.stab_factor, out["Ke"], out["Qe"], out["He"],
+                              out["Le"], out["Me"])
+        return out
+
+    def _assemble(self) -> None:
+        g = self.grid
+        nn = g.n_nodes
+        mats = self.element_matrices()
+        act = g.active.ravel()
+        en = g.element_nodes()[act]                           # (ne_a, 8)
+        udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)  # (ne_a, 24)
+
+        def glob(Me, rows, cols, shape):
+            r = np.repeat(rows, cols.shape[1], axis=1).ravel()
+            c = np.tile(cols, (1, rows.shape[1])).ravel()
+            return sp.csr_matrix((Me[act].ravel(), (r, c)), shape=shape)
+
+        self.K = glob(mats["Ke"], udof, udof, (3 * nn, 3 * nn))
+        self.Q = glob(mats["Qe"], udof, en, (3 * nn, nn))
+        self.H, self.L, self.M = (glob(mats[k], en, en, (nn, nn)) for k in ("He", "Le", "Me"))
+
+    def _dofs(self) -> None:
+        g = self.grid
+        nodes = g.active_nodes()
+        free_u = np.repeat(nodes, 3)
+        for (axis, side), comps in self.bc.fixed.items():
+            on = g.boundary_nodes(axis, side)
+            for c in comps:
+                if c not in (0, 1, 2):
+                    raise ValueError(f"StructuredBC.fixed: component {c} (allowed 0, 1, 2)")
+                free_u[3 * np.flatnonzero(on) + c] = False
+        free_p = nodes.copy()
+        for axis, side in self.bc.drained:
+            free_p &= ~g.boundary_nodes(axis, side)
+        self.u_index = np.flatnonzero(free_u)
+        self.p_index = np.flatnonzero(free_p)
+        F = np.zeros(3 * g.n_nodes)
+        for (axis, side), comp, value in self.bc.traction:
+            faces, area = g.boundary_faces(axis, side)
+            share = np.repeat(area / faces.shape[1], faces.shape[1])  # exact for Q1
+            np.add.at(F, 3 * faces.ravel() + int(comp), float(value) * share)
+        self.unit_load = F[self.u_index]
+        ui, pi = self.u_index, self.p_index
+        self.Kf = self.K[ui][:, ui].tocsr()
+        self.Qf = self.Q[ui][:, pi].tocsr()
+        self.Hf, self.Lf, self.Mf = (A[pi][:, pi].tocsr() for A in (self.H, self.L, self.M))
+
+    @property
+    def n_u(self) -> int:
+        return int(self.u_index.size)
+
+    @property
+    def n_p(self) -> int:
+        return int(self.p_index.size)
+
+    # time stepping ----------------------------------------------------------
+    def step_system(self, dt: float) -> StepSystem:
+        C = (dt * self.Hf + self.Lf + self.Mf).tocsr()
+        return StepSystem(K=self.Kf, Q=self.Qf, C=C, structure=("structured", id(self)), dt=dt)
+
+    def run(self, times: Sequence[float], load_factors: Sequence[float],
+            record: Callable[[float, np.ndarray], object] | None = None) -> list:
+        """Backward Euler from the unloaded state at t = 0 through ``times`` (s), the
+        tractions scaled by ``load_factors``; returns ``record(t, x)`` of every step (x =
+        [u free dofs, p free dofs]), or the states."""
+        x = np.zeros(self.n_u + self.n_p)
+        t_prev = 0.0
+        out = []
+        for t, f in zip(times, load_factors):
+            dt = float(t) - t_prev
+            if not dt > 0:
+                raise ValueError(f"StructuredPoroModel.run: times must increase (dt = {dt})")
+            self.solver.prepare(self.step_system(dt))
+            u, p = x[:self.n_u], x[self.n_u:]
+            rhs = np.concatenate([float(f) * self.unit_load,
+                                  -(self.Qf.T @ u) - (self.Lf + self.Mf) @ p])
+            x = self.solver.solve(rhs)
+            out.append(record(float(t), x) if record else x.copy())
+            t_prev = float(t)
+        return out
+
+    def nodal(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u (n_nodes, 3), p (n_nodes,)) with the fixed and drained values (0) filled in."""
+        g = self.grid
+        u = np.zeros(3 * g.n_nodes)
+        u[self.u_index] = x[:self.n_u]
+        p = np.zeros(g.n_nodes)
+        p[self.p_index] = x[self.n_u:]
+        return u.reshape(-1, 3), p
