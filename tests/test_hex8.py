@@ -98,3 +98,51 @@ def test_structured_model_bad_input():
         StructuredPoroModel(g, StructuredBC(drained=[(5, 0)]), E=1.0, nu=0.3, perm=1.0)
     with pytest.raises(ValueError, match="non-finite"):
         StructuredPoroModel(g, StructuredBC(), E=np.nan, nu=0.3, perm=1.0)
+
+
+def test_stimuli_of_an_affine_field_are_exact():
+    """u = A x + c and p = p0 + G . x on a non-uniform grid: every element's strain is
+    sym(A), its pressure gradient G, so the stimuli follow in closed form."""
+    g = _grid()
+    perm, phi = 0.3, 0.75
+    m = StructuredPoroModel(g, StructuredBC(), E=2.0, nu=0.25, perm=perm)
+    X = g.node_coordinates()
+    A = np.array([[0.01, 0.004, -0.002], [0.0, -0.03, 0.006], [0.002, 0.001, 0.005]])
+    G = np.array([0.2, -0.1, 0.05])
+    u = X @ A.T + 0.1
+    p = 0.4 + X @ G
+    x = np.concatenate([u.ravel()[m.u_index], p[m.p_index]])
+    st = m.stimuli(x, porosity=phi)
+    eps = 0.5 * (A + A.T)
+    e = np.sort(np.linalg.eigvalsh(eps))[::-1]
+    gamma = 2 / 3 * np.sqrt((e[0] - e[1]) ** 2 + (e[1] - e[2]) ** 2 + (e[2] - e[0]) ** 2)
+    for key, ref in (("eps_xx", eps[0, 0]), ("eps_yy", eps[1, 1]), ("eps_zz", eps[2, 2]),
+                     ("eps_xy", eps[0, 1]), ("eps_yz", eps[1, 2]), ("eps_xz", eps[0, 2]),
+                     ("eps_1", e[0]), ("eps_2", e[1]), ("eps_3", e[2]), ("eps_vol", np.trace(A)),
+                     ("octahedral_shear_strain", gamma),
+                     ("darcy_flux_um_s", perm * np.linalg.norm(G) * 1e3),
+                     ("interstitial_velocity_um_s", perm * np.linalg.norm(G) * 1e3 / phi)):
+        np.testing.assert_allclose(st[key], ref, rtol=1e-12, atol=1e-15, err_msg=key)
+    centres = np.stack(np.meshgrid(*[0.5 * (a[1:] + a[:-1]) for a in g.axes], indexing="ij"),
+                       -1).reshape(-1, 3)
+    np.testing.assert_allclose(st["pore_pressure_mpa"], 0.4 + centres @ G, rtol=1e-13)
+    np.testing.assert_array_equal(st["fluid_velocity_um_s"], st["interstitial_velocity_um_s"])
+
+
+def test_column_stimuli_equal_the_axisymmetric_ones():
+    """Confined compression: the 3D column's octahedral shear strain, volumetric strain and
+    fluid velocity per level equal those of the 2D axisymmetric column."""
+    from tcallus.verify.models import confined_model
+
+    p = {"E": 1.0, "nu": 0.3, "k": 1e-12, "size": 1.0, "load": 1.0, "grid": 8,
+         "stab_factor": 0.25, "solver": "direct"}
+    times = np.array([0.01, 0.05, 0.2])
+    m3 = c3.column_model(8, E=1.0, nu=0.3, k=1.0, h=1.0, sigma0=1.0)
+    x3 = m3.run(times, np.ones(3))[-1]
+    s3 = m3.stimuli(x3, porosity=0.8)
+    m2, g2 = confined_model(p)
+    x2 = m2.run(times, np.full(3, np.pi * g2.r_nodes[-1] ** 2)).x
+    s2 = m2.stimuli(x2)
+    for key in ("octahedral_shear_strain", "eps_vol", "darcy_flux_um_s", "pore_pressure_mpa"):
+        a2 = np.asarray(s2[key]).reshape(g2.nr, g2.nz)[0]  # one radial column of elements
+        np.testing.assert_allclose(s3[key], a2, rtol=1e-9, atol=1e-14, err_msg=key)

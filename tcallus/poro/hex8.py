@@ -27,7 +27,9 @@ import taichi as ti
 
 F64_1D = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I32_1D = ti.types.ndarray(dtype=ti.i32, ndim=1)
+F64_2D = ti.types.ndarray(dtype=ti.f64, ndim=2)
 F64_3D = ti.types.ndarray(dtype=ti.f64, ndim=3)
+I64_2D = ti.types.ndarray(dtype=ti.i64, ndim=2)
 
 
 @ti.func
@@ -104,3 +106,38 @@ def element_matrices(
                         He[e, a, b] += perm[e] * w * gg
                         Le[e, a, b] += w * (bx * ax * bx_ + by * ay * by_ + bz * az * bz_)
                         Me[e, a, b] += storage[e] * w * Na * Nb
+
+
+@ti.kernel
+def centroid_fields(
+    x_nodes: F64_1D, y_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
+    u: F64_2D, p: F64_1D, elem_nodes: I64_2D, out: F64_2D,
+):
+    """Per element at its centroid: out[e] = (eps_xx, eps_yy, eps_zz, eps_xy, eps_yz,
+    eps_xz (tensor shear), p, dp/dx, dp/dy, dp/dz); u (n_nodes, 3), p (n_nodes,) nodal
+    values, elem_nodes (ne, 8) in the local numbering; void elements 0."""
+    ny = y_nodes.shape[0] - 1
+    nz = z_nodes.shape[0] - 1
+    for e in range(out.shape[0]):
+        for c in range(10):
+            out[e, c] = 0.0
+        if active[e] != 0:
+            i = e // (ny * nz)
+            j = (e // nz) % ny
+            k = e % nz
+            hx = x_nodes[i + 1] - x_nodes[i]
+            hy = y_nodes[j + 1] - y_nodes[j]
+            hz = z_nodes[k + 1] - z_nodes[k]
+            for a in range(8):
+                n = elem_nodes[e, a]
+                Na, dx, dy, dz = _shape(a, 0.0, 0.0, 0.0, hx, hy, hz)
+                out[e, 0] += dx * u[n, 0]
+                out[e, 1] += dy * u[n, 1]
+                out[e, 2] += dz * u[n, 2]
+                out[e, 3] += 0.5 * (dy * u[n, 0] + dx * u[n, 1])
+                out[e, 4] += 0.5 * (dz * u[n, 1] + dy * u[n, 2])
+                out[e, 5] += 0.5 * (dz * u[n, 0] + dx * u[n, 2])
+                out[e, 6] += Na * p[n]
+                out[e, 7] += dx * p[n]
+                out[e, 8] += dy * p[n]
+                out[e, 9] += dz * p[n]

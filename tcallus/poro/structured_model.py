@@ -177,6 +177,45 @@ class StructuredPoroModel:
             t_prev = float(t)
         return out
 
+    def stimuli(self, x: np.ndarray, porosity=0.8, velocity: str = "interstitial") -> dict:
+        """Per-element stimuli at the centroid (flat arrays of ``grid.n_elements``; void
+        elements 0), the keys of the 2D model's :func:`tcallus.poro.stimuli.compute_stimuli`
+        with Cartesian strain components: eps_xx, eps_yy, eps_zz, eps_xy, eps_yz, eps_xz
+        (tensor shear), principal strains eps_1 >= eps_2 >= eps_3, eps_vol, the
+        octahedral shear strain, darcy_flux_um_s (|k grad p|), interstitial_velocity_um_s
+        (over ``porosity``), fluid_velocity_um_s (the one ``velocity`` names),
+        pore_pressure_mpa and hydrostatic_stress_mpa (total stress, tension positive)."""
+        from ..runtime import ensure_init
+        from . import hex8
+        from .stimuli import octahedral_shear_strain, velocity_stimulus
+
+        fluid = velocity_stimulus(velocity)
+        ensure_init()
+        g = self.grid
+        u, p = self.nodal(x)
+        c = np.zeros((g.n_elements, 10))
+        act = g.active.ravel()
+        hex8.centroid_fields(*g.axes, act.astype(np.int32), np.ascontiguousarray(u), p,
+                             g.element_nodes(), c)
+        exx, eyy, ezz, exy, eyz, exz, pc, gx, gy, gz = c.T
+        T = np.stack([np.stack([exx, exy, exz], -1), np.stack([exy, eyy, eyz], -1),
+                      np.stack([exz, eyz, ezz], -1)], -2)
+        e3, e2, e1 = np.linalg.eigvalsh(T).T  # ascending
+        darcy = np.sqrt(gx ** 2 + gy ** 2 + gz ** 2) * self.perm * 1e3  # mm/s -> um/s
+        phi = np.broadcast_to(np.asarray(porosity, float), darcy.shape)
+        inter = np.where(act, darcy / np.where(act, phi, 1.0), 0.0)
+        lam, mu = lame(self.E, self.nu)
+        ev = exx + eyy + ezz
+        out = {"eps_xx": exx, "eps_yy": eyy, "eps_zz": ezz, "eps_xy": exy, "eps_yz": eyz,
+               "eps_xz": exz, "eps_1": e1, "eps_2": e2, "eps_3": e3, "eps_vol": ev,
+               "octahedral_shear_strain": np.where(act, octahedral_shear_strain(e1, e2, e3), 0.0),
+               "darcy_flux_um_s": np.where(act, darcy, 0.0), "interstitial_velocity_um_s": inter,
+               "pore_pressure_mpa": pc,
+               "hydrostatic_stress_mpa": np.where(act, (3 * lam + 2 * mu) * ev / 3.0
+                                                  - self.alpha * pc, 0.0)}
+        out["fluid_velocity_um_s"] = out[fluid]
+        return out
+
     def nodal(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u (n_nodes, 3), p (n_nodes,)) with the fixed and drained values (0) filled in."""
         g = self.grid
