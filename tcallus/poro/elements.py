@@ -23,6 +23,8 @@ import math
 
 import taichi as ti
 
+from .kernel_funcs import zero_poro_element
+
 F64_1D = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I32_1D = ti.types.ndarray(dtype=ti.i32, ndim=1)
 F64_3D = ti.types.ndarray(dtype=ti.f64, ndim=3)
@@ -51,16 +53,7 @@ def element_matrices(
     ne = (r_nodes.shape[0] - 1) * nz
     g = 1.0 / ti.sqrt(3.0)
     for e in range(ne):
-        for a in range(8):
-            for b in range(8):
-                Ke[e, a, b] = 0.0
-            for b in range(4):
-                Qe[e, a, b] = 0.0
-        for a in range(4):
-            for b in range(4):
-                He[e, a, b] = 0.0
-                Le[e, a, b] = 0.0
-                Me[e, a, b] = 0.0
+        zero_poro_element(e, Ke, Qe, He, Le, Me)
         if active[e] != 0:
             i = e // nz
             j = e % nz

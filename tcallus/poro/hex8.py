@@ -25,6 +25,8 @@ grad N_b) (isotropic elasticity, sigma = lam tr(eps) I + 2 mu eps).
 """
 import taichi as ti
 
+from .kernel_funcs import zero_poro_element
+
 F64_1D = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I32_1D = ti.types.ndarray(dtype=ti.i32, ndim=1)
 F64_2D = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -45,6 +47,17 @@ def _shape(a: ti.i32, xi: ti.f64, eta: ti.f64, zeta: ti.f64, hx: ti.f64, hy: ti.
     return fx * fy * fz, sx / hx * fy * fz, fx * sy / hy * fz, fx * fy * sz / hz
 
 
+@ti.func
+def _box(e: ti.i32, x_nodes: ti.template(), y_nodes: ti.template(), z_nodes: ti.template()):
+    """Edge lengths (hx, hy, hz) of element e (flat C-order index)."""
+    ny = y_nodes.shape[0] - 1
+    nz = z_nodes.shape[0] - 1
+    i = e // (ny * nz)
+    j = (e // nz) % ny
+    k = e % nz
+    return x_nodes[i + 1] - x_nodes[i], y_nodes[j + 1] - y_nodes[j], z_nodes[k + 1] - z_nodes[k]
+
+
 @ti.kernel
 def element_matrices(
     x_nodes: F64_1D, y_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
@@ -57,23 +70,9 @@ def element_matrices(
     ne = (x_nodes.shape[0] - 1) * ny * nz
     g = 1.0 / ti.sqrt(3.0)
     for e in range(ne):
-        for a in range(24):
-            for b in range(24):
-                Ke[e, a, b] = 0.0
-            for b in range(8):
-                Qe[e, a, b] = 0.0
-        for a in range(8):
-            for b in range(8):
-                He[e, a, b] = 0.0
-                Le[e, a, b] = 0.0
-                Me[e, a, b] = 0.0
+        zero_poro_element(e, Ke, Qe, He, Le, Me)
         if active[e] != 0:
-            i = e // (ny * nz)
-            j = (e // nz) % ny
-            k = e % nz
-            hx = x_nodes[i + 1] - x_nodes[i]
-            hy = y_nodes[j + 1] - y_nodes[j]
-            hz = z_nodes[k + 1] - z_nodes[k]
+            hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
             lam = lam_e[e]
             mu = mu_e[e]
             Ha = lam + 2.0 * mu
@@ -116,18 +115,11 @@ def centroid_fields(
     """Per element at its centroid: out[e] = (eps_xx, eps_yy, eps_zz, eps_xy, eps_yz,
     eps_xz (tensor shear), p, dp/dx, dp/dy, dp/dz); u (n_nodes, 3), p (n_nodes,) nodal
     values, elem_nodes (ne, 8) in the local numbering; void elements 0."""
-    ny = y_nodes.shape[0] - 1
-    nz = z_nodes.shape[0] - 1
     for e in range(out.shape[0]):
         for c in range(10):
             out[e, c] = 0.0
         if active[e] != 0:
-            i = e // (ny * nz)
-            j = (e // nz) % ny
-            k = e % nz
-            hx = x_nodes[i + 1] - x_nodes[i]
-            hy = y_nodes[j + 1] - y_nodes[j]
-            hz = z_nodes[k + 1] - z_nodes[k]
+            hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
             for a in range(8):
                 n = elem_nodes[e, a]
                 Na, dx, dy, dz = _shape(a, 0.0, 0.0, 0.0, hx, hy, hz)
