@@ -199,3 +199,78 @@ def test_bad_options_are_refused():
         DirectSolver(method="cholmod")
     with pytest.raises(ValueError, match=r"processes=-1 must be >= 0"):
         DirectSolver(processes=-1)
+
+
+def _box_tree_2d_before(n_i, n_j, leaf):
+    """box_tree as it was before the N-D version (the 2-D fronts must stay the same)."""
+    fronts = []
+
+    def build(i0, i1, j0, j1):
+        if (i1 - i0) * (j1 - j0) <= leaf or (i1 - i0 < 3 and j1 - j0 < 3):
+            ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1), indexing="ij")
+            fronts.append(((ii * n_j + jj).ravel(), []))
+            return len(fronts) - 1
+        if i1 - i0 >= j1 - j0:
+            m = (i0 + i1) // 2
+            kids = [build(i0, m, j0, j1), build(m + 1, i1, j0, j1)]
+            nodes = m * n_j + np.arange(j0, j1)
+        else:
+            m = (j0 + j1) // 2
+            kids = [build(i0, i1, j0, m), build(i0, i1, m + 1, j1)]
+            nodes = np.arange(i0, i1) * n_j + m
+        fronts.append((nodes, [k for k in kids if k >= 0]))
+        return len(fronts) - 1
+
+    build(0, n_i, 0, n_j)
+    return fronts
+
+
+@pytest.mark.parametrize("shape, leaf", [((49, 81), 48), ((7, 3), 4), ((30, 31), 16), ((2, 50), 48)])
+def test_nd_box_tree_keeps_the_2d_fronts(shape, leaf):
+    from tcallus.linsolve.direct.ordering import box_tree_nd
+
+    new, old = box_tree_nd(shape, leaf), _box_tree_2d_before(*shape, leaf)
+    assert len(new) == len(old)
+    for (a, ka), (b, kb) in zip(new, old):
+        np.testing.assert_array_equal(a, b)
+        assert ka == kb
+
+
+def test_3d_box_tree_covers_every_node_once_with_plane_separators():
+    from tcallus.linsolve.direct.ordering import box_tree_nd
+
+    shape = (9, 6, 13)
+    fronts = box_tree_nd(shape, 20)
+    nodes = np.concatenate([f for f, _ in fronts])
+    assert np.array_equal(np.sort(nodes), np.arange(np.prod(shape)))
+    root = np.array(np.unravel_index(fronts[-1][0], shape))
+    assert np.all(root[2] == 6) and fronts[-1][0].size == 9 * 6  # the middle z plane
+    for i, (_, kids) in enumerate(fronts):  # postorder: children come first
+        assert all(k < i for k in kids)
+
+
+def test_multifrontal_factorises_a_3d_step_system():
+    """The 3D hexahedral model's step system through the direct solver's multifrontal
+    method (3D nested dissection): the same solution as SuperLU."""
+    import scipy.sparse.linalg as spla
+
+    from tcallus.linsolve.direct.solver import DirectSolver
+    from tcallus.verify.column3d import column_model
+    from tcallus.grids import StructuredGrid
+    from tcallus.poro.structured_model import StructuredBC, StructuredPoroModel
+
+    g = StructuredGrid((np.linspace(0, 4, 5), np.linspace(0, 3, 4), np.linspace(0, 6, 7)))
+    bc = StructuredBC(fixed={(2, 0): (0, 1, 2)}, drained=[(2, 1), (0, 1)],
+                      traction=[((2, 1), 2, -0.1), ((0, 1), 0, 0.02)])
+    rng = np.random.default_rng(1)
+    m = StructuredPoroModel(g, bc, E=10 ** rng.uniform(0, 3, g.n_elements), nu=0.3,
+                            perm=10 ** rng.uniform(-3, 0, g.n_elements))
+    system = m.step_system(0.05)
+    solver = DirectSolver()
+    solver.prepare(system)
+    assert solver.active_method == "multifrontal"
+    b = rng.standard_normal(system.n)
+    x = solver.solve(b)
+    ref = spla.spsolve(system.matrix().tocsc(), b)
+    assert np.linalg.norm(x - ref) / np.linalg.norm(ref) < 1e-10
+    assert column_model(4, E=1.0, nu=0.3, k=1.0, h=1.0, sigma0=1.0).hints.shape == (2, 2, 5)

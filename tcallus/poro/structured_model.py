@@ -15,8 +15,8 @@ permeability in mm^4/(N s).
 
 This is the engine's first 3D model: it verifies the element on its own (patch test,
 confined consolidation, :mod:`tcallus.verify.column3d`) before the 3D callus model is
-built on it. The solver defaults to the direct solver with SuperLU (COLAMD), since the
-nested-dissection tree of the multifrontal solver is 2D only so far.
+built on it. The solver defaults to the direct solver (multifrontal signed Cholesky on
+the grid's 3D nested-dissection tree, :func:`tcallus.linsolve.direct.ordering.box_tree_nd`).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..grids.structured import StructuredGrid
-from ..linsolve.base import LinearSolver, StepSystem
+from ..linsolve.base import GridHints, LinearSolver, StepSystem
 from .elasticity import lame
 
 Face = tuple[int, int]
@@ -75,7 +75,7 @@ class StructuredPoroModel:
         if solver is None:
             from ..linsolve.direct.solver import DirectSolver
 
-            solver = DirectSolver(ordering="colamd")
+            solver = DirectSolver()  # multifrontal on the grid's 3D nested dissection
         self.solver = solver
         self._assemble()
         self._dofs()
@@ -142,6 +142,14 @@ class StructuredPoroModel:
         self.Kf = self.K[ui][:, ui].tocsr()
         self.Qf = self.Q[ui][:, pi].tocsr()
         self.Hf, self.Lf, self.Mf = (A[pi][:, pi].tocsr() for A in (self.H, self.L, self.M))
+        # the node grid behind the unknowns, for the direct solver's nested dissection:
+        # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
+        node_dofs = np.full((g.n_nodes, 4), -1, dtype=np.int64)
+        u_dofs = np.full(3 * g.n_nodes, -1, dtype=np.int64)
+        u_dofs[ui] = np.arange(ui.size)
+        node_dofs[:, :3] = u_dofs.reshape(-1, 3)
+        node_dofs[pi, 3] = ui.size + np.arange(pi.size)
+        self.hints = GridHints(axes=tuple(g.axes), node_dofs=node_dofs, active=nodes)
 
     @property
     def n_u(self) -> int:
@@ -154,7 +162,8 @@ class StructuredPoroModel:
     # time stepping ----------------------------------------------------------
     def step_system(self, dt: float) -> StepSystem:
         C = (dt * self.Hf + self.Lf + self.Mf).tocsr()
-        return StepSystem(K=self.Kf, Q=self.Qf, C=C, structure=("structured", id(self)), dt=dt)
+        return StepSystem(K=self.Kf, Q=self.Qf, C=C, hints=self.hints,
+                          structure=("structured", id(self)), dt=dt)
 
     def run(self, times: Sequence[float], load_factors: Sequence[float],
             record: Callable[[float, np.ndarray], object] | None = None) -> list:

@@ -50,7 +50,7 @@ import numpy as np
 from scipy.linalg import blas
 
 from . import _lapack as lp
-from .ordering import box_tree, node_grid_2d
+from .ordering import box_tree_nd, node_grid
 
 log = logging.getLogger(__name__)
 
@@ -118,9 +118,9 @@ class Symbolic:
 
     def __init__(self, hints, n_u: int, pattern, leaf: int = 48):
         """``hints``: the step system's :class:`~tcallus.linsolve.base.GridHints`
-        (a 2-D node grid); ``n_u``: the displacement unknowns, eliminated
+        (a 2-D or 3-D node grid); ``n_u``: the displacement unknowns, eliminated
         first in each front; ``pattern``: the step matrix (CSR)."""
-        n_i, n_j = node_grid_2d(hints)
+        grid_shape = node_grid(hints)
         n = pattern.shape[0]
         indptr = pattern.indptr.astype(np.int64)
         indices = pattern.indices.astype(np.int64)
@@ -130,7 +130,7 @@ class Symbolic:
         # arrays every day, so matches() is mostly an identity check
         self.indptr, self.indices = pattern.indptr, pattern.indices
 
-        boxes = box_tree(n_i, n_j, leaf)
+        boxes = box_tree_nd(grid_shape, leaf)
         # the unknowns of each box's nodes; an unknown of several nodes (the
         # rigid-platen u_z) goes to the root so that every front touching it
         # passes it upwards

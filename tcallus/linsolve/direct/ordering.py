@@ -1,8 +1,9 @@
 """Fill-reducing orderings of the u-p unknowns for the direct solver.
 
 Geometric nested dissection on the structured node grid: split the grid by a
-line of nodes across its longer side, order both halves recursively, the
-separator last. On 2-D grids this gives O(n log n) fill, and because the
+line (2-D) or plane (3-D) of nodes across its longest side, order both halves
+recursively, the separator last. On 2-D grids this gives O(n log n) fill (3-D:
+O(n^(4/3))), and because the
 step matrix [[K, -Q], [-Q^T, -C]] is symmetric quasi-definite (K positive
 definite, C positive definite thanks to the stabilisation term) it can be
 factorised in this order without pivoting (Vanderbei 1995).
@@ -13,37 +14,57 @@ import numpy as np
 
 
 def box_tree(n_i: int, n_j: int, leaf: int):
-    """Geometric nested dissection of an n_i x n_j node grid as a tree.
+    """Geometric nested dissection of an n_i x n_j node grid as a tree
+    (:func:`box_tree_nd` of the 2-D shape)."""
+    return box_tree_nd((n_i, n_j), leaf)
 
-    Returns fronts in postorder as (node indices (flat i * n_j + j), child
-    front ids): a box of at most ``leaf`` nodes is a leaf front; a larger box
-    is split by the middle line of nodes across its longer side (the
-    separator front) into two boxes, ordered first.
+
+def box_tree_nd(shape, leaf: int):
+    """Geometric nested dissection of a node grid of ``shape`` (2 or 3 axes) as a tree.
+
+    Returns fronts in postorder as (node indices (flat, C order over ``shape``), child
+    front ids): a box of at most ``leaf`` nodes (or under 3 nodes along every axis) is
+    a leaf front; a larger box is split by the middle plane of nodes across its longest
+    side (the first such axis on a tie; the separator front) into two boxes, ordered
+    first. Nodes of a box or separator are listed in C order.
     """
+    shape = tuple(int(n) for n in shape)
     fronts: list[tuple[np.ndarray, list[int]]] = []
 
-    def build(i0, i1, j0, j1) -> int:
-        if (i1 - i0) * (j1 - j0) <= leaf or (i1 - i0 < 3 and j1 - j0 < 3):
-            ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1), indexing="ij")
-            fronts.append(((ii * n_j + jj).ravel(), []))
+    def flat(ranges) -> np.ndarray:
+        grids = np.meshgrid(*[np.arange(a, b) for a, b in ranges], indexing="ij")
+        return np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
+
+    def build(ranges) -> int:
+        sizes = [b - a for a, b in ranges]
+        if int(np.prod(sizes)) <= leaf or all(n < 3 for n in sizes):
+            fronts.append((flat(ranges), []))
             return len(fronts) - 1
-        if i1 - i0 >= j1 - j0:
-            m = (i0 + i1) // 2
-            kids = [build(i0, m, j0, j1), build(m + 1, i1, j0, j1)]
-            nodes = m * n_j + np.arange(j0, j1)
-        else:
-            m = (j0 + j1) // 2
-            kids = [build(i0, i1, j0, m), build(i0, i1, m + 1, j1)]
-            nodes = np.arange(i0, i1) * n_j + m
-        fronts.append((nodes, [k for k in kids if k >= 0]))
+        d = int(np.argmax(sizes))
+        a, b = ranges[d]
+        m = (a + b) // 2
+        lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
+        hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
+        kids = [build(lo), build(hi)]
+        sep = [r if k != d else (m, m + 1) for k, r in enumerate(ranges)]
+        fronts.append((flat(sep), [k for k in kids if k >= 0]))
         return len(fronts) - 1
 
-    build(0, n_i, 0, n_j)
+    build([(0, n) for n in shape])
     return fronts
 
 
+def node_grid(hints) -> tuple[int, ...]:
+    """Nodes along each axis of the step system's grid (2 or 3 axes)."""
+    if len(hints.shape) not in (2, 3):
+        raise ValueError(f"nested dissection: a 2-D or 3-D node grid is needed, got shape "
+                         f"{hints.shape}")
+    return tuple(hints.shape)
+
+
 def node_grid_2d(hints) -> tuple[int, int]:
-    """(n_i, n_j) nodes of the step system's grid; the orderings here are 2-D."""
+    """(n_i, n_j) nodes of a 2-D step system's grid (the SuperLU nested-dissection
+    ordering below is 2-D)."""
     if len(hints.shape) != 2:
         raise ValueError(f"nested dissection: a 2-D node grid is needed, got shape {hints.shape}")
     return hints.shape
