@@ -146,3 +146,39 @@ def test_column_stimuli_equal_the_axisymmetric_ones():
     for key in ("octahedral_shear_strain", "eps_vol", "darcy_flux_um_s", "pore_pressure_mpa"):
         a2 = np.asarray(s2[key]).reshape(g2.nr, g2.nz)[0]  # one radial column of elements
         np.testing.assert_allclose(s3[key], a2, rtol=1e-9, atol=1e-14, err_msg=key)
+
+
+def test_voxel_callus_regions_load_and_drainage():
+    from tcallus.healing import geometry as geo
+    from tcallus.healing.geometry3d import build_callus_model_3d
+
+    m = build_callus_model_3d(h=2.0)
+    g = m.grid
+    assert g.ndim == 3 and set(np.unique(m.region)) == set(geo.REGION_NAMES)
+    # the voxelised cortex end approximates the quarter annulus (staircase error O(h))
+    d = m.dims
+    quarter = np.pi / 4 * (d.cortex_outer_radius ** 2 - d.cortex_inner_radius ** 2)
+    assert m.load_areas.sum() == pytest.approx(quarter, rel=0.1)
+    X = g.node_coordinates()
+    assert np.all(X[m.load_faces.ravel(), 2] == g.axes[2][-1])
+    assert np.allclose(X[m.ifs_nodes, 2], d.gap / 2)
+    r = np.hypot(X[m.ifs_nodes, 0], X[m.ifs_nodes, 1])
+    assert r.min() >= d.cortex_inner_radius - 2.0 and r.max() <= d.cortex_outer_radius + 2.0
+    # drained: marrow end (top, inside the canal) and the periosteal surface above the callus
+    at_top = X[:, 2] == g.axes[2][-1]
+    rn = np.hypot(X[:, 0], X[:, 1])
+    canal_top = at_top & (rn < d.cortex_inner_radius - 2.0)
+    wall_top = at_top & (rn > d.cortex_inner_radius + 2.0) & (rn < d.cortex_outer_radius - 2.0)
+    assert m.drained_nodes[canal_top].all() and not m.drained_nodes[wall_top].any()
+    side = m.drained_nodes & (X[:, 2] < g.axes[2][-1])
+    assert side.any() and X[side, 2].min() >= d.external_callus_half_length - 2.0
+
+
+def test_day0_3d_axial_is_close_to_the_axisymmetric_model():
+    """Day 0 in small strain, h = 2 mm: the voxelised 3D quarter and the axisymmetric model
+    agree within 6 % (measured 5.1 % at 2 mm, 3.7 % at 1 mm: docs/model.md)."""
+    from tcallus.verify.axial3d import day0_ifs
+
+    r = day0_ifs(2.0)
+    assert 0.94 < r["ratio"] < 1.0
+    assert r["ifs_2d"] == pytest.approx(0.18240443306433876, rel=1e-6)

@@ -344,7 +344,12 @@ def _check_resolution(dims: CallusDimensions, r: np.ndarray, z: np.ndarray, h: f
 
 
 def _classify(dims: CallusDimensions, grid: AxisymGrid) -> np.ndarray:
-    rc, zc = grid.element_centres()
+    return classify(dims, *grid.element_centres())
+
+
+def classify(dims: CallusDimensions, rc: np.ndarray, zc: np.ndarray) -> np.ndarray:
+    """Region codes of points at radius ``rc`` and height ``zc`` (mm; element centres in
+    2D, or their radius in 3D, :mod:`tcallus.healing.geometry3d`)."""
     ri, ro = dims.cortex_inner_radius, dims.cortex_outer_radius
     g = dims.gap / 2
     region = np.full(rc.shape, VOID, dtype=np.int32)

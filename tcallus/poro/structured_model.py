@@ -42,6 +42,11 @@ class StructuredBC:
     fixed: Mapping[Face, Sequence[int]] = field(default_factory=dict)
     drained: Sequence[Face] = ()
     traction: Sequence[tuple[Face, int, float]] = ()
+    #: nodes drained besides the faces (bool, n_nodes; e.g. a staircase surface)
+    drained_nodes: np.ndarray | None = None
+    #: tractions on explicit element faces: (face nodes (n, 4), face areas (n,) mm^2,
+    #: component, MPa), as :meth:`StructuredGrid.boundary_faces` gives them
+    face_tractions: Sequence[tuple[np.ndarray, np.ndarray, int, float]] = ()
 
 
 class StructuredPoroModel:
@@ -130,11 +135,14 @@ class StructuredPoroModel:
         free_p = nodes.copy()
         for axis, side in self.bc.drained:
             free_p &= ~g.boundary_nodes(axis, side)
+        if self.bc.drained_nodes is not None:
+            free_p &= ~np.asarray(self.bc.drained_nodes, dtype=bool)
         self.u_index = np.flatnonzero(free_u)
         self.p_index = np.flatnonzero(free_p)
         F = np.zeros(3 * g.n_nodes)
-        for (axis, side), comp, value in self.bc.traction:
-            faces, area = g.boundary_faces(axis, side)
+        loads = [(*g.boundary_faces(axis, side), comp, value)
+                 for (axis, side), comp, value in self.bc.traction]
+        for faces, area, comp, value in [*loads, *self.bc.face_tractions]:
             share = np.repeat(area / faces.shape[1], faces.shape[1])  # exact for Q1
             np.add.at(F, 3 * faces.ravel() + int(comp), float(value) * share)
         self.unit_load = F[self.u_index]
