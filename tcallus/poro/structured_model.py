@@ -150,6 +150,7 @@ class StructuredPoroModel:
         self.Kf = self.K[ui][:, ui].tocsr()
         self.Qf = self.Q[ui][:, pi].tocsr()
         self.Hf, self.Lf, self.Mf = (A[pi][:, pi].tocsr() for A in (self.H, self.L, self.M))
+        self._LM = (self.Lf + self.Mf).tocsr()  # the pressure history term of every step
         # the node grid behind the unknowns, for the direct solver's nested dissection:
         # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
         node_dofs = np.full((g.n_nodes, 4), -1, dtype=np.int64)
@@ -169,7 +170,7 @@ class StructuredPoroModel:
 
     # time stepping ----------------------------------------------------------
     def step_system(self, dt: float) -> StepSystem:
-        C = (dt * self.Hf + self.Lf + self.Mf).tocsr()
+        C = (dt * self.Hf + self._LM).tocsr()
         return StepSystem(K=self.Kf, Q=self.Qf, C=C, hints=self.hints,
                           structure=("structured", id(self)), dt=dt)
 
@@ -188,7 +189,7 @@ class StructuredPoroModel:
             self.solver.prepare(self.step_system(dt))
             u, p = x[:self.n_u], x[self.n_u:]
             rhs = np.concatenate([float(f) * self.unit_load,
-                                  -(self.Qf.T @ u) - (self.Lf + self.Mf) @ p])
+                                  -(self.Qf.T @ u) - self._LM @ p])
             x = self.solver.solve(rhs)
             out.append(record(float(t), x) if record else x.copy())
             t_prev = float(t)
