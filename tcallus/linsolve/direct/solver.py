@@ -82,10 +82,11 @@ class DirectSolver(LinearSolver):
     TEAM_MIN_UNKNOWNS = 20_000
     #: the solves go through the team from this many unknowns (L1: ~1.0x, L2: 1.3-1.4x)
     TEAM_SOLVE_MIN_UNKNOWNS = 50_000
-    #: the solves of a factor held in this process by the compiled substitution in
-    #: float64 (:mod:`.substitution`; CPU backend) instead of the Python + BLAS front
-    #: loop: the same arithmetic in another order (results agree to round-off, the
-    #: residual check is unchanged); False: the Python solve (bench/substitution.py)
+    #: the solves of a factor held in this process below TEAM_SOLVE_MIN_UNKNOWNS by the
+    #: compiled substitution in float64 (:mod:`.substitution`; CPU backend; it keeps a
+    #: float64 row-layout copy of the factor) instead of the Python + BLAS front loop:
+    #: the same arithmetic in another order (results agree to round-off, the residual
+    #: check is unchanged); False: the Python solve (bench/substitution.py)
     compiled_solves = True
 
     def tree_processes(self, n: int) -> int:
@@ -231,7 +232,10 @@ class DirectSolver(LinearSolver):
                     self._mf.team = None
                     self._team_failed = True
                     self.close()
-            if self.compiled_solves and _on_cpu():
+            # below the team-solve size: the float64 row layout (one more copy of the
+            # factor) stays small next to the factor itself
+            if (self.compiled_solves and self._A.shape[0] < self.TEAM_SOLVE_MIN_UNKNOWNS
+                    and _on_cpu()):
                 return self._compiled_solve(rhs, "double")
             return self._mf.solve(rhs)
         if self._perm is None:
