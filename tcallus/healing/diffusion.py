@@ -180,6 +180,23 @@ def _substep_parallel(a: ti.types.ndarray(dtype=ti.f64, ndim=1),
 # --------------------------------------------------------------------------
 # solver
 # --------------------------------------------------------------------------
+def solver_options(n_max: float, safety: float, loop: Optional[str]) -> str:
+    """Check the options shared by the 2D and 3D diffusion solvers (Taichi initialised);
+    returns the loop form (default: ``fused`` on the CPU, ``parallel`` on GPUs)."""
+    from tcallus import runtime
+
+    runtime.ensure_init()
+    if not (n_max > 0 and math.isfinite(n_max)):
+        raise ValueError(f"n_max={n_max} must be finite and > 0")
+    if not 0.0 < safety <= 1.0:
+        raise ValueError(f"safety={safety} must lie in (0, 1]")
+    if loop is None:
+        loop = "fused" if runtime.current_arch() == "cpu" else "parallel"
+    if loop not in _LOOPS:
+        raise ValueError(f"loop={loop!r}; allowed: {', '.join(_LOOPS)}")
+    return loop
+
+
 class CellDiffusion:
     """Explicit finite-volume cell diffusion on one grid (see module docstring).
 
@@ -204,17 +221,7 @@ class CellDiffusion:
 
     def __init__(self, grid: AxisymGrid, domain, source, *, n_max: float = 1.0,
                  planar: bool = False, safety: float = SAFETY, loop: Optional[str] = None):
-        from tcallus import runtime
-
-        runtime.ensure_init()
-        if not (n_max > 0 and math.isfinite(n_max)):
-            raise ValueError(f"n_max={n_max} must be finite and > 0")
-        if not 0.0 < safety <= 1.0:
-            raise ValueError(f"safety={safety} must lie in (0, 1]")
-        if loop is None:
-            loop = "fused" if runtime.current_arch() == "cpu" else "parallel"
-        if loop not in _LOOPS:
-            raise ValueError(f"loop={loop!r}; allowed: {', '.join(_LOOPS)}")
+        loop = solver_options(n_max, safety, loop)
         self.grid = grid
         self.n_max = float(n_max)
         self.planar = bool(planar)
