@@ -112,17 +112,24 @@ class StructuredGrid:
         mask[tuple(sl)] = True
         return mask.ravel() & self.active_nodes()
 
-    def boundary_faces(self, axis: int, side: int) -> np.ndarray:
-        """(n_faces, 2**(ndim-1)) flat node indices of the active element faces on the grid
-        face (``axis``, ``side``), and their areas (mm^2; 2D: lengths) as a second array."""
+    def boundary_faces(self, axis: int, side: int) -> tuple[np.ndarray, np.ndarray]:
+        """The active element faces on the grid face (``axis``, ``side``):
+        :meth:`element_faces` of the active elements of the outermost layer."""
         self._check_face(axis, side)
         sl = [slice(None)] * self.ndim
         sl[axis] = 0 if side == 0 else -1
         sel = np.zeros(self.shape, dtype=bool)
         sel[tuple(sl)] = True
-        elements = np.flatnonzero(sel.ravel() & self.active.ravel())
-        bit = side  # local nodes of the face: offset bit of `axis` equal to side
-        local = [a for a in range(self.nodes_per_element) if ((a >> axis) & 1) == bit]
+        return self.element_faces(sel & self.active, axis, side)
+
+    def element_faces(self, elements: np.ndarray, axis: int, side: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(n_faces, 2**(ndim-1)) flat node indices of the (``axis``, ``side``) faces of
+        the elements in the bool mask ``elements`` (element shape), and their areas (mm^2;
+        2D: lengths)."""
+        self._check_face(axis, side)
+        elements = np.flatnonzero(np.asarray(elements, dtype=bool).ravel())
+        local = [a for a in range(self.nodes_per_element) if ((a >> axis) & 1) == side]
         faces = self.element_nodes()[elements][:, local]
         sizes = self.spacing()
         idx = np.unravel_index(elements, self.shape)

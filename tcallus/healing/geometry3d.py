@@ -44,12 +44,6 @@ class CallusModel3D:
         return float(-u[self.ifs_nodes, 2].mean() / (0.5 * self.dims.gap))
 
 
-def _faces_of(grid: StructuredGrid, elements: np.ndarray, axis: int, side: int) -> np.ndarray:
-    """(n, 4) node indices of the (axis, side) faces of the masked ``elements``."""
-    local = [a for a in range(8) if ((a >> axis) & 1) == side]
-    return grid.element_nodes()[np.flatnonzero(elements.ravel())][:, local]
-
-
 def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1.0, *,
                           far_field_factor: float = 2.0) -> CallusModel3D:
     """Voxelise the quarter callus with spacing ``h`` (mm) near the callus and
@@ -80,19 +74,16 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
         sl_in[axis] = slice(0, -1)
         sl_out[axis] = slice(1, None)
         exposed[tuple(sl_in)] = cortex[tuple(sl_in)] & void[tuple(sl_out)]
-        drained[_faces_of(grid, exposed, axis, 1).ravel()] = True
+        drained[grid.element_faces(exposed, axis, 1)[0].ravel()] = True
     # the marrow end: the z = L faces of the marrow voxels
     top = np.zeros_like(cortex)
     top[:, :, -1] = True
-    drained[_faces_of(grid, top & (region == geo.MARROW), 2, 1).ravel()] = True
-    load_faces = _faces_of(grid, top & cortex, 2, 1)
-    ix, iy, _ = np.nonzero(top & cortex)
-    dx = np.diff(xy)
-    load_areas = dx[ix] * dx[iy]
+    drained[grid.element_faces(top & (region == geo.MARROW), 2, 1)[0].ravel()] = True
+    load_faces, load_areas = grid.element_faces(top & cortex, 2, 1)
     kg = int(np.searchsorted(z, dims.gap / 2 - 1e-9))  # the first cortex layer
     first = np.zeros_like(cortex)
     first[:, :, kg] = cortex[:, :, kg]
-    ifs_nodes = np.unique(_faces_of(grid, first, 2, 0))
+    ifs_nodes = np.unique(grid.element_faces(first, 2, 0)[0])
     return CallusModel3D(dims=dims, h=float(h), grid=grid, region=region,
                          drained_nodes=drained, load_faces=load_faces, load_areas=load_areas,
                          ifs_nodes=ifs_nodes)
