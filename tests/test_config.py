@@ -180,7 +180,7 @@ def test_range_message_names_key_value_range_unit():
     ("tissues.cortical_bone.porosity", 0, r"must be in \[0.001, 1\)"),
     ("tissues.mature_bone.permeability", 0, r"must be > 0 \(m\^4/\(N s\)\)"),
     ("solver.rtol", 1e-2, r"must be in \(0, 0\.01\)"),
-    ("solver.max_iterations", 0, r"must be >= 1"),
+    ("solver.max_iterations", -1, r"must be >= 0"),
     ("solver.stabilisation", -0.25, r"must be >= 0"),
     ("equilibrium.ifs_tol", -1e-4, r"must be >= 0"),
     ("equilibrium.min_days", -1, r"must be >= 0 \(days\)"),
@@ -209,7 +209,7 @@ def test_numeric_ranges(key, value, msg):
     ("geometry.drained_faces", "marrow_end", r"must be a list"),
     ("geometry.drained_faces", ["marrow_end", "callus_surfce"],
      r"item 'callus_surfce': not one of .*\(did you mean 'callus_surface'\?\)"),
-    ("solver.name", "jacobi", r"not one of auto, direct, jacobi-cg, taichi-ldlt"),
+    ("solver.name", "jacobi", r"not one of auto, direct, jacobi-cg, schur-cg, taichi-ldlt"),
 ])
 def test_wrong_types(key, value, msg):
     with pytest.raises(ConfigError, match=msg):
@@ -275,12 +275,20 @@ def test_geometry_cross_checks():
      ("marrow_end", "cortex_end")),
     ("geometry.drained_faces=marrow_end,callus_surface", "geometry.drained_faces",
      ("marrow_end", "callus_surface")),
-    ("solver.name=jacobi-cg", "solver.name", "jacobi-cg"),
+    ("solver.name=schur-cg", "solver.name", "schur-cg"),
 ])
 def test_parse_override(text, key, value):
     k, v = parse_override(text)
     assert (k, v) == (key, value) and type(v) is type(value)
     assert load_config(overrides=[text]).get(key) == value
+
+
+def test_a_matrix_free_solver_with_large_strain_is_refused_naming_both_keys():
+    with pytest.raises(ConfigError, match=r"solver.name = 'jacobi-cg' takes the small-strain "
+                                          r".*mechanics.kinematics = 'large'"):
+        load_config(overrides=["solver.name=jacobi-cg"])  # large strain: the default
+    cfg = load_config(overrides=["solver.name=jacobi-cg", "mechanics.kinematics=small"])
+    assert cfg.solver.name == "jacobi-cg"
 
 
 def test_parse_override_errors():

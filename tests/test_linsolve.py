@@ -50,10 +50,15 @@ def test_registry_names_are_the_configs():
 
 def test_solver_from_config_passes_the_config_options():
     s = Config().solver
-    cfg = type(s)(name="jacobi-cg", rtol=1e-9, inner_rtol=1e-11, max_iterations=77)
+    cfg = type(s)(name="schur-cg", rtol=1e-9, inner_rtol=1e-11, max_iterations=77)
     assert config_options(cfg) == {"rtol": 1e-9, "inner_rtol": 1e-11, "maxit": 77}
     solver = solver_from_config(cfg)
     assert (solver.rtol, solver.inner_rtol, solver.maxit) == (1e-9, 1e-11, 77)
+    # max_iterations = 0 (the default): each solver's automatic limit
+    assert config_options(type(s)(name="schur-cg"))["maxit"] == 2000
+    assert config_options(type(s)(name="jacobi-cg")) == {}  # 50 x the unknowns
+    assert solver_from_config(type(s)(name="jacobi-cg", max_iterations=5)).maxit == 5
+    assert solver_from_config(type(s)(name="mg-gmres")).maxit == 2000
     assert config_options(type(s)(name="direct")) == {"processes": 0}  # solver.processes
     assert solver_from_config(type(s)(name="mg-gmres", max_iterations=300)).maxit == 300
 
@@ -73,7 +78,8 @@ def test_step_system_blocks_and_key(step):
 
 @pytest.mark.parametrize("name,opts,rtol", [("taichi-ldlt", {}, 1e-10),
                                             ("mg-gmres", {"rtol": 1e-11}, 1e-7),
-                                            ("jacobi-cg", {}, 1e-7), ("auto", {}, 1e-10)])
+                                            ("jacobi-cg", {}, 1e-7), ("schur-cg", {}, 1e-7),
+                                            ("auto", {}, 1e-10)])
 def test_solvers_match_scipy_spsolve_on_the_step_system(step, name, opts, rtol):
     """Every solver on the same assembled StepSystem as scipy's spsolve, refined
     by two steps of iterative refinement (plain spsolve is off by ~1e-6 in p)."""
@@ -107,8 +113,9 @@ def test_a_bare_step_system_needs_no_discretisation(step, caplog):
     assert np.linalg.norm(A @ x - b) / np.linalg.norm(b) < 1e-10
     with pytest.raises(SolverError, match="grid hints"):
         make_solver("mg-gmres").prepare(bare)
-    with pytest.raises(SolverError, match="schur_mass"):
-        make_solver("jacobi-cg").prepare(bare)
+    for name in ("jacobi-cg", "schur-cg"):
+        with pytest.raises(SolverError, match="schur_mass"):
+            make_solver(name).prepare(bare)
 
 
 def test_setup_is_cached_per_key(step):
@@ -135,7 +142,7 @@ def test_a_step_system_of_replaced_materials_refuses_its_lazy_parts():
         old.matrix()
 
 
-# -- the direct and jacobi-cg solvers on the PoroSystem (was test_poro_solvers.py) --------------
+# -- the direct and schur-cg solvers on the PoroSystem (was test_poro_solvers.py) --------------
 @pytest.fixture(scope="module")
 def ramp_direct(small):
     cm, bc, mat, _, _ = small
@@ -166,10 +173,10 @@ def test_direct_equals_spsolve(small):
 
 
 @pytest.mark.parametrize("fused", [True, False], ids=["fused-cpu", "unfused-gpu-style"])
-def test_jacobi_cg_matches_direct_over_a_ramp(small, ramp_direct, fused):
+def test_schur_cg_matches_direct_over_a_ramp(small, ramp_direct, fused):
     cm, bc, mat, _, _ = small
     t, f, rd = ramp_direct
-    solver = make_solver("jacobi-cg", fused=fused)
+    solver = make_solver("schur-cg", fused=fused)
     model = PoroelasticModel(cm.grid, bc, mat, solver=solver)
     rj = model.run(t, f, record=lambda _, x: x.copy())
     assert solver._inner.fused is fused
@@ -178,25 +185,25 @@ def test_jacobi_cg_matches_direct_over_a_ramp(small, ramp_direct, fused):
     assert all(i > 0 for i in rj.iterations)
 
 
-def test_jacobi_cg_tiny_inner_maxit_raises(small):
+def test_schur_cg_tiny_inner_maxit_raises(small):
     *_, system, rhs = small
-    s = make_solver("jacobi-cg", inner_maxit=5)
+    s = make_solver("schur-cg", inner_maxit=5)
     s.prepare(system, DT)
     with pytest.raises(SolverError, match="did not converge"):
         s.solve(rhs)
 
 
-def test_jacobi_cg_tiny_outer_maxit_raises(small):
+def test_schur_cg_tiny_outer_maxit_raises(small):
     *_, system, rhs = small
-    s = make_solver("jacobi-cg", maxit=2)
+    s = make_solver("schur-cg", maxit=2)
     s.prepare(system, DT)
     with pytest.raises(SolverError, match="Schur CG did not converge"):
         s.solve(rhs)
 
 
-def test_jacobi_cg_warm_start_takes_fewer_iterations(small):
+def test_schur_cg_warm_start_takes_fewer_iterations(small):
     *_, system, rhs = small
-    s = make_solver("jacobi-cg")
+    s = make_solver("schur-cg")
     s.prepare(system, DT)
     x1 = s.solve(rhs)
     cold = s.last_iterations
@@ -213,7 +220,7 @@ def test_jacobi_cg_warm_start_takes_fewer_iterations(small):
 
 def test_zero_rhs_gives_zero_solution(small):
     *_, system, rhs = small
-    for name in ("direct", "jacobi-cg"):
+    for name in ("direct", "jacobi-cg", "schur-cg"):
         s = make_solver(name)
         s.prepare(system, DT)
         assert np.all(s.solve(np.zeros_like(rhs)) == 0.0)

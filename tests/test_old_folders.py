@@ -19,7 +19,8 @@ OLD = Path(__file__).parent / "fixtures" / "old_run_7558555"
 #: the fixture's run keys, and the defaults of 7558555 that have changed since (its
 #: config.toml stores every key, so it keeps them when read now)
 OLD_KEYS = {"model.origin": "soft_tissue", "model.max_days": 2,
-            "mechanics.kinematics": "small", "mechanics.solid": "svk"}
+            "mechanics.kinematics": "small", "mechanics.solid": "svk",
+            "solver.max_iterations": 2000}
 #: IFS of days 3 and 4 of `tcallus run --origin soft_tissue --days 12` on 7558555
 IFS_DAY_3_4 = (0.1120137184, 0.1003244103)
 

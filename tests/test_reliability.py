@@ -28,7 +28,7 @@ def history(path):
     # to its limit and the day fails naming the element and its region
     (["tissues.granulation.E=0.02"], ["day 0", "non-positive Jacobian", "step cuts", "callus"]),
     (["solver.name=jacobi-cg", "solver.max_iterations=1", "mechanics.kinematics=small"],
-     ["day 0", "did not converge"]),
+     ["day 0", "jacobi-cg: no convergence"]),
 ])
 def test_failure_stops_with_day_cause_and_failed_status(tmp_path, sets, words):
     out = tmp_path / "run"

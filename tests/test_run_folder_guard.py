@@ -285,7 +285,7 @@ def test_predicted_compute_time_is_checked_against_runtime_max_hours():
     from tcallus.config import load_config
     from tcallus.io import preflight
 
-    cfg = load_config(None, ["model.origin=soft_tissue", "solver.name=jacobi-cg",
+    cfg = load_config(None, ["model.origin=soft_tissue", "solver.name=schur-cg",
                              "loading.ramp_steps=1000"])
     p = preflight.predict(cfg)
     assert p.seconds > 3600 * 72  # 121 days x 1000 steps of the slowest solver

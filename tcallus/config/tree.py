@@ -40,6 +40,10 @@ MOVED_KEYS: dict[str, str] = {
 #: MOVED_KEYS): old -> new, migrated like MOVED_KEYS when a folder is read
 RENAMED_KEYS: dict[str, str] = {}
 
+#: solvers that take the element operator of the small-strain step matrix only
+#: (:mod:`tcallus.linsolve.matfree`)
+MATRIX_FREE_SOLVERS = ("jacobi-cg",)
+
 
 def walk(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
     """Yield ``(full_key, field, value)`` of every parameter, depth first, in field order."""
@@ -232,6 +236,13 @@ class ConfigBase(Section):
             if _is_section(f) and not isinstance(sec, f.metadata["section"]):
                 raise ConfigError(f"{f.name}: expected a {f.metadata['section'].__name__}, "
                                   f"got {type(sec).__name__}")
+        solver, mech = getattr(self, "solver", None), getattr(self, "mechanics", None)
+        if (solver is not None and mech is not None and solver.name in MATRIX_FREE_SOLVERS
+                and mech.kinematics != "small"):
+            raise ConfigError(f"solver.name = {solver.name!r} takes the small-strain step "
+                              "matrix only (its element operator); with mechanics.kinematics "
+                              f"= {mech.kinematics!r} use auto, direct, mg-gmres, schur-cg or "
+                              "taichi-ldlt")
         return self
 
     def replace(self, changes: Mapping[str, Any] | None = None, /, **kw: Any):

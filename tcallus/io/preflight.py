@@ -64,7 +64,8 @@ SOLVER_COST = {
     "direct": (0.05, 0.003, 1.0),
     "taichi-ldlt": (0.1, 0.005, 1.2),
     "mg-gmres": (0.05, 0.03, 1.0),
-    "jacobi-cg": (0.0, 10.0, 1.5),  # ~30 s a step at level 0 measured
+    "jacobi-cg": (0.0, 1.0, 2.0),  # matrix-free MINRES: ~2.5 s a cold solve at level 0
+    "schur-cg": (0.0, 10.0, 1.5),  # ~30 s a step at level 0 measured
 }
 #: large strain (mechanics.kinematics = "large"), per ramp step of a day: (factorisations,
 #: linear solves, assembly s per element and Newton iteration) by mechanics.newton; at

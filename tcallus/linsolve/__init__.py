@@ -20,6 +20,10 @@ Modules:
   dissection), ``taichi_ldlt`` (Taichi's sparse LDL^T);
 * ``multigrid/``: ``hierarchy`` (prolongations, Galerkin levels, Chebyshev
   smoothing), ``gmres`` (:class:`MultigridGMRES`), ``kernels`` (Taichi);
-* ``cg/``: ``schur_cg`` (:class:`SchurJacobiCG`, the user's named ``jacobi-cg``
-  baseline), ``kernels`` (Taichi Jacobi-PCG).
+* ``matfree/``: ``operator`` (:class:`ElementOperator`: the step matrix element by
+  element on the device), ``jacobi_minres`` (:class:`JacobiMinres`, ``jacobi-cg``:
+  the design's Jacobi-preconditioned Krylov solve, matrix-free MINRES), ``kernels``;
+* ``cg/``: ``schur_cg`` (:class:`SchurJacobiCG`, ``schur-cg``: the ``jacobi-cg`` of
+  earlier releases, CG on the Schur complement, kept as its baseline), ``kernels``
+  (Taichi Jacobi-PCG).
 """

@@ -17,6 +17,10 @@ law or a grid class:
 * ``schur_mass(modulus, scale)``: the diagonal (length n_p) that turns C into
   a robust approximation of the pressure Schur complement C + Q^T K^-1 Q,
   S^ = C + diag(schur_mass) (see :meth:`tcallus.poro.assembly.PoroSystem.schur_mass`);
+* ``elements``: the step matrix as a sum of element matrices
+  (:class:`ElementBlocks`), for the matrix-free solvers
+  (:mod:`tcallus.linsolve.matfree`): they apply A element by element and never
+  see the global matrix;
 * ``structure`` / ``version`` / ``dt``: what a solver caches by. Systems of the
   same ``structure`` share the sparsity pattern and the grid hints; ``version``
   changes whenever the values of K, Q or C change (a new tangent); ``dt`` (s)
@@ -70,6 +74,43 @@ class GridHints:
         return int(self.node_dofs.shape[1])
 
 
+@dataclass(frozen=True, eq=False)
+class ElementBlocks:
+    """The step matrix as a sum of element matrices, A = sum_e G_e^T A_e G_e.
+
+    ``matrices`` (ne, m, m) float64: each element's step matrix in the signs of A
+    ([[K_e, -Q_e], [-Q_e^T, -C_e]], local unknowns in any fixed order); ``dofs``
+    (ne, m) int: the global unknown of each local one (in [u | p] numbering: < n_u
+    a displacement, >= n_u a pressure), -1 where it is prescribed (its row and
+    column dropped). An unknown shared by several nodes (a rigid platen) appears
+    in every element that touches it. Only the elements that carry unknowns are
+    listed.
+    """
+
+    matrices: np.ndarray
+    dofs: np.ndarray
+
+    @property
+    def n_elements(self) -> int:
+        return int(self.dofs.shape[0])
+
+    @property
+    def size(self) -> int:
+        """Local unknowns per element (m)."""
+        return int(self.dofs.shape[1])
+
+    def matrix(self, n: int) -> sp.csr_matrix:
+        """The assembled n x n matrix (a reference for tests; the matrix-free
+        solvers never build it)."""
+        d = np.asarray(self.dofs)
+        m = d.shape[1]
+        rows = np.repeat(d, m, axis=1).ravel()
+        cols = np.tile(d, (1, m)).ravel()
+        keep = (rows >= 0) & (cols >= 0)
+        return sp.csr_matrix((np.asarray(self.matrices).ravel()[keep],
+                              (rows[keep], cols[keep])), shape=(n, n))
+
+
 @dataclass(eq=False)
 class StepSystem:
     """The assembled linear system of one step (module docstring).
@@ -90,7 +131,11 @@ class StepSystem:
     version: int = 0
     dt: float = 0.0
     full: Callable[[], sp.csr_matrix] | None = None
+    #: builds the element matrices of the step (:class:`ElementBlocks`); None: the
+    #: discretisation supplies none (the matrix-free solvers refuse the system)
+    elements: Callable[[], ElementBlocks] | None = None
     _matrix: sp.csr_matrix | None = field(default=None, repr=False)
+    _elements: ElementBlocks | None = field(default=None, repr=False)
 
     @property
     def n_u(self) -> int:
@@ -119,6 +164,16 @@ class StepSystem:
                 self._matrix = sp.bmat([[self.K, -self.Q], [-self.Q.T, -self.C]],
                                        format="csr")
         return self._matrix
+
+    def element_blocks(self) -> ElementBlocks:
+        """The step matrix's element matrices (built once per step system)."""
+        if self._elements is None:
+            if self.elements is None:
+                raise SolverError("this step system supplies no element matrices "
+                                  "(elements); use a solver that takes the assembled "
+                                  "matrix (direct, mg-gmres)")
+            self._elements = self.elements()
+        return self._elements
 
     def schur_approximation(self, modulus: str = "bulk", scale: float = 1.0) -> sp.csr_matrix:
         """S^ = C + diag(schur_mass(modulus, scale)) (n_p x n_p, CSR)."""

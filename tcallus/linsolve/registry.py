@@ -10,8 +10,11 @@
                 (:mod:`tcallus.linsolve.direct.taichi_ldlt`)
 ``mg-gmres``    GMRES with a block-triangular geometric-multigrid
                 preconditioner (:mod:`tcallus.linsolve.multigrid.gmres`)
-``jacobi-cg``   CG on the pressure Schur complement with inner Jacobi-PCG
-                (:mod:`tcallus.linsolve.cg.schur_cg`)
+``jacobi-cg``   matrix-free MINRES with the Jacobi preconditioner on the element
+                operator, on the device (:mod:`tcallus.linsolve.matfree`)
+``schur-cg``    CG on the pressure Schur complement with inner Jacobi-PCG on the
+                assembled K (:mod:`tcallus.linsolve.cg.schur_cg`; ``jacobi-cg``
+                before the matrix-free solver, kept as its baseline)
 =============== ==============================================================
 
 The solver modules are imported when a solver is built, so importing this
@@ -26,8 +29,10 @@ from .base import LinearSolver
 #: name -> (module, class, {solver option: [solver] config key})
 _REGISTRY = {
     "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {"processes": "processes"}),
-    "jacobi-cg": ("tcallus.linsolve.cg.schur_cg", "SchurJacobiCG",
-                  {"rtol": "rtol", "inner_rtol": "inner_rtol", "maxit": "max_iterations"}),
+    "jacobi-cg": ("tcallus.linsolve.matfree.jacobi_minres", "JacobiMinres",
+                  {"maxit": "max_iterations"}),
+    "schur-cg": ("tcallus.linsolve.cg.schur_cg", "SchurJacobiCG",
+                 {"rtol": "rtol", "inner_rtol": "inner_rtol", "maxit": "max_iterations"}),
     "taichi-ldlt": ("tcallus.linsolve.direct.taichi_ldlt", "TaichiLDLTSolver", {}),
     "mg-gmres": ("tcallus.linsolve.multigrid.gmres", "MultigridGMRES", {"maxit": "max_iterations"}),
     "auto": ("tcallus.linsolve.auto", "AutoSolver", {"maxit": "max_iterations",
@@ -36,6 +41,10 @@ _REGISTRY = {
 
 #: the solver names
 SOLVERS = tuple(_REGISTRY)
+#: ``max_iterations = 0`` (the default: automatic) per solver: the limit passed (None:
+#: the solver's own, jacobi-cg's 50 x the unknowns)
+AUTOMATIC_MAX_ITERATIONS = {"jacobi-cg": None, "schur-cg": 2000, "mg-gmres": 2000,
+                            "auto": 2000}
 
 
 def _check(name: str) -> None:
@@ -59,10 +68,18 @@ def config_options(config) -> dict:
     """The options that the ``[solver]`` section ``config`` (a
     :class:`~tcallus.config.SolverConfig`, or anything with its attributes)
     sets for its solver ``config.name``: the iterative solvers' tolerances and
-    iteration limit, the direct solver's processes (``mg-gmres``'s tolerance
-    is per block and keeps its own default, see :class:`~tcallus.linsolve.multigrid.gmres.MultigridGMRES`)."""
+    iteration limit (0: :data:`AUTOMATIC_MAX_ITERATIONS`), the direct solver's
+    processes (``mg-gmres``'s and ``jacobi-cg``'s tolerances are per block and keep
+    their own defaults, see :class:`~tcallus.linsolve.multigrid.gmres.MultigridGMRES`)."""
     _check(config.name)
-    return {opt: getattr(config, key) for opt, key in _REGISTRY[config.name][2].items()}
+    out = {opt: getattr(config, key) for opt, key in _REGISTRY[config.name][2].items()}
+    if out.get("maxit") == 0:  # automatic
+        auto = AUTOMATIC_MAX_ITERATIONS[config.name]
+        if auto is None:
+            del out["maxit"]
+        else:
+            out["maxit"] = auto
+    return out
 
 
 def solver_from_config(config) -> LinearSolver:

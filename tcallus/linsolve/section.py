@@ -22,18 +22,23 @@ class SolverConfig(Section):
                       "predicted to fit in 40 % of the memory, mg-gmres beyond; on every grid "
                       "measured, L0-L3, direct was the fastest), direct (multifrontal signed "
                       "Cholesky on the grid's nested-dissection tree, factorised once per day), "
-                      "Jacobi-preconditioned CG on the Schur complement (Taichi kernels), "
+                      "jacobi-cg (the design's Jacobi-preconditioned Krylov solve: matrix-free "
+                      "MINRES on the element operator, on the device; slow on refined grids), "
+                      "schur-cg (CG on the Schur complement with inner Jacobi-PCG: the "
+                      "jacobi-cg of earlier releases), "
                       "Taichi's sparse LDLT, or GMRES with geometric-multigrid block "
                       "preconditioning (Taichi kernels).",
-                      choices=("auto", "direct", "jacobi-cg", "taichi-ldlt", "mg-gmres"))
-    rtol: float = param(1e-10, "Outer relative residual tolerance of the iterative solvers.",
+                      choices=("auto", "direct", "jacobi-cg", "schur-cg", "taichi-ldlt", "mg-gmres"))
+    rtol: float = param(1e-10, "Outer relative residual tolerance of schur-cg (mg-gmres and "
+                        "jacobi-cg test each block against their own default).",
                         "dimensionless", min=0.0, max=1e-2, min_exclusive=True,
                         max_exclusive=True)
     inner_rtol: float = param(1e-12, "Relative tolerance of the inner (displacement-block) "
                               "solves of the iterative solvers.", "dimensionless", min=0.0,
                               max=1e-2, min_exclusive=True, max_exclusive=True)
-    max_iterations: int = param(2000, "Maximum iterations of an iterative solve.",
-                                "dimensionless", min=1)
+    max_iterations: int = param(0, "Maximum iterations of an iterative solve; 0 = automatic "
+                                "(2000 for mg-gmres and schur-cg, 50 x the unknowns for "
+                                "jacobi-cg).", "dimensionless", min=0)
     stabilisation: float = param(0.25, "Pressure stabilisation factor f of the equal-order "
                                  "elements, beta = f h^2 / H_A (Aguilar et al. 2008); 0 = none.",
                                  "dimensionless", min=0.0)

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 import taichi as ti
 
 from ..grid import AxisymGrid
-from ..linsolve.base import GridHints, StepSystem
+from ..linsolve.base import ElementBlocks, GridHints, StepSystem
 from . import elements
 from .dofs import BoundaryConditions, DofMap
 from .elasticity import lame
@@ -313,11 +313,31 @@ class PoroSystem:
                 current()
                 return self.matrix(dt)
 
+            def elements() -> ElementBlocks:
+                current()
+                return self.element_blocks(dt)
+
             st = StepSystem(K=self.K, Q=self.Q, C=self.pp_block(dt), hints=self.hints,
                             schur_mass=schur_mass, structure=self.structure,
-                            version=version, dt=dt, full=full)
+                            version=version, dt=dt, full=full, elements=elements)
             self._step = st
         return st
+
+    def element_blocks(self, dt: float) -> ElementBlocks:
+        """The step matrix of ``dt`` (s) element by element: per active element
+        [[K_e, -Q_e], [-Q_e^T, -(dt H_e + L_e + M_e)]] (12 x 12, local unknowns
+        u_r, u_z of the four nodes, then their four pressures) and its global
+        unknowns (-1 prescribed)."""
+        act = self.grid.active.ravel()
+        Ke, Qe = self._Ke.to_numpy()[act], self._Qe.to_numpy()[act]
+        Ce = dt * self._He.to_numpy()[act] + self._Le.to_numpy()[act] + self._Me.to_numpy()[act]
+        A = np.zeros((Ke.shape[0], 12, 12))
+        A[:, :8, :8] = Ke
+        A[:, :8, 8:] = -Qe
+        A[:, 8:, :8] = -Qe.transpose(0, 2, 1)
+        A[:, 8:, 8:] = -Ce
+        gu, gp = self.dofs.element_dofs(self.grid)
+        return ElementBlocks(matrices=A, dofs=np.concatenate([gu, gp], axis=1)[act])
 
     def matrix(self, dt: float) -> sp.csr_matrix:
         """Full symmetric indefinite step matrix [[K, -Q], [-Q^T, -C]].

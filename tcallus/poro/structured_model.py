@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..grids.structured import StructuredGrid
-from ..linsolve.base import GridHints, LinearSolver, StepSystem
+from ..linsolve.base import ElementBlocks, GridHints, LinearSolver, StepSystem
 from .elasticity import lame
 
 Face = tuple[int, int]
@@ -109,6 +109,7 @@ class StructuredPoroModel:
         g = self.grid
         nn = g.n_nodes
         mats = self.element_matrices()
+        self._element_mats = mats
         act = g.active.ravel()
         en = g.element_nodes()[act]                           # (ne_a, 8)
         udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)  # (ne_a, 24)
@@ -159,6 +160,12 @@ class StructuredPoroModel:
         node_dofs[:, :3] = u_dofs.reshape(-1, 3)
         node_dofs[pi, 3] = ui.size + np.arange(pi.size)
         self.hints = GridHints(axes=tuple(g.axes), node_dofs=node_dofs, active=nodes)
+        # each active element's 24 u and 8 p unknowns in [u | p] numbering (-1 prescribed)
+        p_dofs = np.full(g.n_nodes, -1, dtype=np.int64)
+        p_dofs[pi] = ui.size + np.arange(pi.size)
+        en = g.element_nodes()[g.active.ravel()]
+        self._element_dofs = np.concatenate([u_dofs[(3 * en[:, :, None] + np.arange(3))
+                                                    .reshape(-1, 24)], p_dofs[en]], axis=1)
 
     @property
     def n_u(self) -> int:
@@ -172,7 +179,43 @@ class StructuredPoroModel:
     def step_system(self, dt: float) -> StepSystem:
         C = (dt * self.Hf + self._LM).tocsr()
         return StepSystem(K=self.Kf, Q=self.Qf, C=C, hints=self.hints,
-                          structure=("structured", id(self)), dt=dt)
+                          schur_mass=self.schur_mass, structure=("structured", id(self)),
+                          dt=dt, elements=lambda: self.element_blocks(dt))
+
+    def schur_mass(self, modulus: str = "bulk", scale: float = 1.0) -> np.ndarray:
+        """(n_p,): the lumped mass over the drained modulus, alpha^2 vol / (8 K_dr) per
+        element node (1/MPa mm^3), K_dr = ``SCHUR_MODULI[modulus](lam, mu) / scale``: with
+        C, the diagonal approximation of the pressure Schur complement (as the 2D
+        :meth:`~tcallus.poro.assembly.PoroSystem.schur_mass`)."""
+        from .assembly import SCHUR_MODULI
+
+        if modulus not in SCHUR_MODULI:
+            raise ValueError(f"schur modulus={modulus!r}; allowed: {', '.join(SCHUR_MODULI)}")
+        g = self.grid
+        act = g.active.ravel()
+        lam, mu = lame(self.E, self.nu)
+        vol = np.prod(np.meshgrid(*g.spacing(), indexing="ij"), axis=0).ravel()
+        kdr = SCHUR_MODULI[modulus](lam[act], mu[act]) / scale
+        w = vol[act] / 8.0 * self.alpha[act] ** 2 / kdr
+        pd = self._element_dofs[:, 24:] - self.n_u
+        ok = pd >= 0
+        out = np.zeros(self.n_p)
+        np.add.at(out, pd[ok], np.repeat(w[:, None], 8, axis=1)[ok])
+        return out
+
+    def element_blocks(self, dt: float) -> ElementBlocks:
+        """The step matrix of ``dt`` (s) element by element: per active hexahedron
+        [[K_e, -Q_e], [-Q_e^T, -(dt H_e + L_e + M_e)]] (32 x 32: u_x, u_y, u_z of the
+        eight nodes, then their eight pressures) and its global unknowns."""
+        m = self._element_mats
+        act = self.grid.active.ravel()
+        Ke, Qe = m["Ke"][act], m["Qe"][act]
+        A = np.zeros((Ke.shape[0], 32, 32))
+        A[:, :24, :24] = Ke
+        A[:, :24, 24:] = -Qe
+        A[:, 24:, :24] = -Qe.transpose(0, 2, 1)
+        A[:, 24:, 24:] = -(dt * m["He"][act] + m["Le"][act] + m["Me"][act])
+        return ElementBlocks(matrices=A, dofs=self._element_dofs)
 
     def run(self, times: Sequence[float], load_factors: Sequence[float],
             record: Callable[[float, np.ndarray], object] | None = None) -> list:

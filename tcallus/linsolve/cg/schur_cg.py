@@ -1,4 +1,5 @@
-"""The ``jacobi-cg`` solver: CG on the pressure Schur complement with inner Jacobi-PCG.
+"""The ``schur-cg`` solver: CG on the pressure Schur complement with inner Jacobi-PCG
+(named ``jacobi-cg`` before the matrix-free solver of :mod:`tcallus.linsolve.matfree`).
 
 Conjugate gradients on S = C + Q^T K^-1 Q (SPD), preconditioned by the
 diagonal of S^ = C + diag(schur_mass) (Jacobi), with every K^-1 applied by an
@@ -29,7 +30,7 @@ class TaichiJacobiPCG:
         n = A.shape[0]
         d = A.diagonal()
         if np.any(d <= 0):
-            raise SolverError("jacobi-cg: displacement block has a non-positive diagonal")
+            raise SolverError("schur-cg: displacement block has a non-positive diagonal")
         self.n = n
         self.fused = fused
         self.indptr = ti.ndarray(ti.i32, n + 1)
@@ -64,7 +65,7 @@ class TaichiJacobiPCG:
                 rz = rz_new
                 its += 1
         if not rr <= tol2:
-            raise SolverError(f"jacobi-cg: inner PCG did not converge in {maxit} iterations "
+            raise SolverError(f"schur-cg: inner PCG did not converge in {maxit} iterations "
                               f"(relative residual {np.sqrt(rr) / bn:.2e} > {rtol:.1e})")
         return self.x.to_numpy(), its
 
@@ -72,7 +73,7 @@ class TaichiJacobiPCG:
 class SchurJacobiCG(LinearSolver):
     """CG on the pressure Schur complement with inner Jacobi-PCG on K."""
 
-    name = "jacobi-cg"
+    name = "schur-cg"
 
     def __init__(self, rtol: float = 1e-10, inner_rtol: float = 1e-12, maxit: int = 2000,
                  inner_maxit: int = 100000, fused: bool | None = None):
@@ -125,7 +126,7 @@ class SchurJacobiCG(LinearSolver):
         outer = 0
         while np.linalg.norm(r) > self.rtol * bnorm:
             if outer >= self.maxit:
-                raise SolverError(f"jacobi-cg: Schur CG did not converge in {self.maxit} iterations "
+                raise SolverError(f"schur-cg: Schur CG did not converge in {self.maxit} iterations "
                                   f"(relative residual {np.linalg.norm(r) / bnorm:.2e})")
             w = self._k_solve(self.Q @ d)  # K^-1 Q d
             Sd = self.C @ d + self.QT @ w
@@ -138,6 +139,6 @@ class SchurJacobiCG(LinearSolver):
             d = z + (rz_new / rz) * d
             rz = rz_new
             outer += 1
-        log.debug("jacobi-cg: %d outer, %d inner iterations", outer, self._inner_its)
+        log.debug("schur-cg: %d outer, %d inner iterations", outer, self._inner_its)
         self.last_outer = outer
         return np.concatenate([u, p]), self._inner_its

@@ -1,0 +1,132 @@
+"""The matrix-free element operator (tcallus.linsolve.matfree) and the jacobi-cg solver
+(MINRES, Jacobi-preconditioned) on it: the element blocks against the assembled step
+matrix (2D axisymmetric and 3D hexahedral), the device product, diagonal and block norms
+against scipy on the same discrete system, and the solves against a refined SuperLU."""
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from tcallus.linsolve.base import SolverError
+from tcallus.linsolve.matfree import ElementOperator, JacobiMinres
+from tcallus.linsolve.registry import make_solver
+from tcallus.poro.assembly import PoroSystem
+from tcallus.poro.dofs import traction_load_vector
+from tcallus.poro.ramp import PoroelasticModel, ramp_history
+from tcallus.verify import column3d as c3
+from test_poro_assembly import DT, callus_case
+
+
+@pytest.fixture(scope="module")
+def callus():
+    """The step system of the heterogeneous callus (h = 2 mm) and the first ramp step's
+    right-hand side."""
+    cm, bc, mat = callus_case(2.0)
+    system = PoroSystem(cm.grid, bc)
+    system.set_materials(mat)
+    f = traction_load_vector(cm.grid, bc, system.dofs, 500.0 / 3)
+    return cm, bc, mat, system, system.step_system(DT), system.rhs(f, np.zeros(system.n))
+
+
+@pytest.fixture(scope="module")
+def column():
+    """The 3D hexahedral Terzaghi column (2 x 2 x 8 elements) and a step right-hand side."""
+    model = c3.column_model(8, E=1.0, nu=0.2, k=1e-2, h=1.0, sigma0=0.1)
+    st = model.step_system(0.05)
+    rhs = np.concatenate([model.unit_load, np.zeros(model.n_p)])
+    return model, st, rhs
+
+
+def refined(A, b):
+    lu = spla.splu(A.tocsc())
+    x = lu.solve(b)
+    for _ in range(2):
+        x = x + lu.solve(b - A @ x)
+    return x
+
+
+@pytest.mark.parametrize("which", ["callus", "column"])
+def test_element_blocks_sum_to_the_assembled_step_matrix(which, request):
+    st = request.getfixturevalue(which)[-2]
+    A = st.matrix()
+    E = st.element_blocks().matrix(st.n)
+    assert abs(E - A).max() <= 1e-14 * abs(A).max()
+    blocks = st.element_blocks()
+    assert blocks.size == (12 if which == "callus" else 32)
+    assert st.element_blocks() is blocks  # built once per step system
+
+
+@pytest.mark.parametrize("which", ["callus", "column"])
+def test_device_product_diagonal_and_block_norms_equal_scipy(which, request):
+    st = request.getfixturevalue(which)[-2]
+    A = st.matrix()
+    op = ElementOperator(st.element_blocks(), st.n, st.n_u)
+    rng = np.random.default_rng(3)
+    x, b = rng.standard_normal(st.n), rng.standard_normal(st.n)
+    y = op.matvec(x)
+    assert np.abs(y - A @ x).max() <= 1e-13 * np.abs(A @ x).max()
+    assert np.abs(op.diagonal() - A.diagonal()).max() <= 1e-14 * np.abs(A.diagonal()).max()
+    op.put("x", x)
+    op.put("b", b)
+    ru, rp, su, sp = op.block_norms()
+    n_u = st.n_u
+    r = b - A @ x
+    Kx = st.K @ x[:n_u]
+    Qp = st.Q @ x[n_u:]
+    assert ru == pytest.approx(np.linalg.norm(r[:n_u]), rel=1e-12)
+    assert rp == pytest.approx(np.linalg.norm(r[n_u:]), rel=1e-12)
+    assert su == pytest.approx(np.linalg.norm(Kx) + np.linalg.norm(Qp)
+                               + np.linalg.norm(b[:n_u]), rel=1e-12)
+    Qtu, Cp = st.Q.T @ x[:n_u], st.C @ x[n_u:]
+    assert sp == pytest.approx(np.linalg.norm(Qtu) + np.linalg.norm(Cp)
+                               + np.linalg.norm(b[n_u:]), rel=1e-12)
+    assert op.nbytes > 8 * st.element_blocks().matrices.size
+
+
+@pytest.mark.parametrize("fused", [True, False], ids=["fused-one-thread", "parallel-launches"])
+@pytest.mark.parametrize("which", ["callus", "column"])
+def test_jacobi_minres_matches_refined_superlu(which, fused, request):
+    *_, st, b = request.getfixturevalue(which)
+    x_ref = refined(st.matrix(), b)
+    s = JacobiMinres(fused=fused)
+    s.prepare(st)
+    x = s.solve(b)
+    n_u = st.n_u
+    for blk in (slice(0, n_u), slice(n_u, None)):
+        err = np.abs(x[blk] - x_ref[blk]).max() / np.abs(x_ref[blk]).max()
+        assert err < 1e-6, err
+    assert s.last_iterations > 10
+    # the same solve again: bitwise the same (fixed summation order)
+    assert np.array_equal(s.solve(b), x)
+    # started from its solution: converged before the first iteration
+    s.solve(b, x)
+    assert s.last_iterations == 0
+
+
+def test_jacobi_minres_over_a_ramp_matches_direct(callus):
+    cm, bc, mat, *_ = callus
+    t, f = ramp_history(500.0, 0.5, 4)
+    rd = PoroelasticModel(cm.grid, bc, mat, solver="direct").run(t, f, record=lambda _, x: x.copy())
+    solver = make_solver("jacobi-cg")
+    rj = PoroelasticModel(cm.grid, bc, mat, solver=solver).run(t, f, record=lambda _, x: x.copy())
+    for xd, xj in zip(rd.records, rj.records):
+        assert np.linalg.norm(xj - xd) <= 1e-6 * np.linalg.norm(xd)
+    # the ramp's extrapolated starts save iterations over cold solves of the same steps
+    assert solver.stats["setups"] == 1 and solver.stats["solves"] == 4
+
+
+def test_jacobi_minres_limits_and_bad_systems(callus):
+    *_, system, st, b = callus
+    s = JacobiMinres(maxit=5)
+    s.prepare(st)
+    with pytest.raises(SolverError, match="jacobi-cg: no convergence in 5 MINRES iterations"):
+        s.solve(b)
+    s2 = JacobiMinres()
+    s2.prepare(st)
+    assert np.all(s2.solve(np.zeros(st.n)) == 0.0)
+    with pytest.raises(ValueError, match="rtol"):
+        JacobiMinres(rtol=0.0)
+    # a new day (new materials, same structure): the operator is reused, the values replaced
+    op = s2.op
+    system.set_materials(callus[2])
+    s2.prepare(system.step_system(DT))
+    assert s2.op is op
