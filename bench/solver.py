@@ -14,8 +14,10 @@ Solvers (``--solvers``): ``direct`` (the default: multifrontal signed
 Cholesky on the grid's nested-dissection tree, :mod:`tcallus.linsolve.direct.multifrontal`,
 subtrees on worker processes), ``direct-superlu`` (SuperLU in the same
 order, unpivoted), ``mg-gmres`` (GMRES + geometric multigrid, Taichi
-kernels), ``auto``, ``taichi-ldlt``, ``jacobi-cg`` (the plain Jacobi-PCG the
-design names; skipped where it would exceed ``--max-seconds``), and the
+kernels), ``auto``, ``taichi-ldlt``, ``jacobi-cg`` (the design's Jacobi-preconditioned
+Krylov solve: matrix-free MINRES on the element operator, on the device), ``schur-cg``
+(the ``jacobi-cg`` of earlier releases: CG on the Schur complement with inner Jacobi-PCG;
+both skipped where they would exceed ``--max-seconds``), and the
 optional peers, each a ``not installed`` row when its library does not
 import: ``pypardiso`` (MKL PARDISO, ``pip install pypardiso``), ``mumps``
 (MUMPS through python-mumps or pymumps; both build from source against a
@@ -68,7 +70,7 @@ from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel
 from tcallus.linsolve.base import LinearSolver as StepSolver, SolverError  # noqa: E402
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pyamg-gmres", "pypardiso", "mumps",
-                   "taichi-ldlt", "jacobi-cg")
+                   "taichi-ldlt", "jacobi-cg", "schur-cg")
 #: optional peers: solver name -> what installs its library
 PEERS = {"pypardiso": "pip install pypardiso", "pyamg-gmres": "pip install pyamg",
          "mumps": "pip install python-mumps (or pymumps), which builds against a system "
@@ -469,7 +471,7 @@ def compile_times(case: Case, solvers) -> dict:
         system.centroid_fields(x)
         t.append(time.perf_counter() - t0)
     out["element_centroid_fields"] = t
-    if "jacobi-cg" in solvers:
+    if "schur-cg" in solvers:
         fused = current_arch() in (None, "cpu")
         pcg = TaichiJacobiPCG(system.K, fused)
         b = np.ones(system.dofs.n_u)
@@ -555,9 +557,9 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="write the rows (and metadata) to this file")
     ap.add_argument("--tracemalloc", choices=("auto", "on", "off"), default="off",
                     help="tracemalloc (py MB column) per case; 'off' (default): it slows "
-                         "Python-level loops (jacobi-cg's Schur loop by ~70 %%, the multifrontal "
+                         "Python-level loops (schur-cg's Schur loop by ~70 %%, the multifrontal "
                          "front loop several times) and the peak RSS column is exact without it; "
-                         "'auto': on except for jacobi-cg")
+                         "'auto': on except for schur-cg")
     ap.add_argument("--cold-cache", action="store_true",
                     help="use an empty Taichi offline cache, so first calls compile")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
@@ -578,7 +580,7 @@ def main(argv=None):
     trace = args.tracemalloc != "off"
 
     def trace_for(name):
-        return args.tracemalloc == "on" or (args.tracemalloc == "auto" and name != "jacobi-cg")
+        return args.tracemalloc == "on" or (args.tracemalloc == "auto" and name != "schur-cg")
     meta = {
         "command": " ".join([sys.executable] + sys.argv),
         "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,

@@ -18,8 +18,9 @@ Converged when both blocks' residuals are below ``rtol`` times the size of the
 terms that balance in them, |r_u| <= rtol s_u and |r_p| <= rtol s_p (as
 ``mg-gmres``), checked on the true residual: MINRES runs to its own estimate
 (the M-norm residual) times ``rtol``; where the block test is not met it
-restarts from its iterate with a tolerance tightened by the shortfall, up to
-``max_cycles`` times.
+restarts from its iterate with a tolerance tightened by ``ETA_FACTOR``, up to
+``max_cycles`` times. MINRES's own target is relative to |b|_M, not to the start's
+residual, so the extrapolated start of a ramp step saves iterations.
 
 Its iterations grow with refinement and with the stiffness contrast (one-level
 preconditioner; measured in bench/solver.py and bench/README.md): the design's
@@ -96,8 +97,8 @@ class JacobiMinres(LinearSolver):
             self._fused = bool(self.fused)
 
     def _run(self, eta: float, limit: int) -> tuple[int, int]:
-        """MINRES from the device x to eta x its initial M-norm residual; (status,
-        iterations)."""
+        """MINRES from the device x until its M-norm residual estimate is below eta
+        |b|_M; (status, iterations)."""
         op = self.op
         v = op.vec
         t = op._tables

@@ -102,11 +102,12 @@ def minres_start(inc_ptr: ARR, inc_off: ARR, inc_row: ARR, Ae: ARR, edof: ARR, d
                  b: ARR, x: ARR, r1: ARR, r2: ARR, y: ARR, v: ARR, w: ARR, w2: ARR,
                  sc: ARR, part: ARR, rtol: ti.f64, maxit: ti.f64, m: ti.template()):
     """r1 = r2 = b - A x, y = M r1, beta1 = sqrt(r1 . y), v = y / beta1, w = w2 = 0, the
-    scalars of the first iteration."""
+    scalars of the first iteration; the target rtol |b|_M (|b|_M = sqrt(b . M b))."""
     n = b.shape[0] - 1
     nch = part.shape[1]
     for c in range(nch):
         s = ti.cast(0.0, ti.f64)
+        sb = ti.cast(0.0, ti.f64)
         for i in range(c * n // nch, (c + 1) * n // nch):
             r = b[i] - _row(i, inc_ptr, inc_off, inc_row, Ae, edof, x, m)
             r1[i] = r
@@ -116,11 +117,15 @@ def minres_start(inc_ptr: ARR, inc_off: ARR, inc_row: ARR, Ae: ARR, edof: ARR, d
             w[i] = 0.0
             w2[i] = 0.0
             s += r * z
+            sb += b[i] * dinv[i] * b[i]
         part[0, c] = s
+        part[1, c] = sb
     for _ in range(1):
         s = ti.cast(0.0, ti.f64)
+        sb = ti.cast(0.0, ti.f64)
         for c in range(nch):
             s += part[0, c]
+            sb += part[1, c]
         for k in range(N_SLOTS):
             sc[k] = 0.0
         sc[MAXIT] = maxit
@@ -132,8 +137,8 @@ def minres_start(inc_ptr: ARR, inc_off: ARR, inc_row: ARR, Ae: ARR, edof: ARR, d
             sc[BETA] = beta1
             sc[PHIBAR] = beta1
             sc[CS] = -1.0
-            sc[TARGET] = rtol * beta1
-            if beta1 == 0.0:
+            sc[TARGET] = rtol * ti.sqrt(sb)  # relative to |b|_M: a good start needs fewer
+            if beta1 <= sc[TARGET]:
                 sc[DONE] = CONVERGED
     for i in range(n):
         if sc[DONE] == RUNNING:
