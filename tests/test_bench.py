@@ -43,3 +43,15 @@ def test_large_strain_bench_rows_at_level0(capsys):
     assert large["factorisations"] >= 1 and large["gmres_iterations"] >= 1
     assert abs(large["ifs_day0"] - small["ifs_day0"]) > 1e-3  # large strain changes the IFS
     assert "large-modified" in capsys.readouterr().out
+
+
+def test_gpu_bench_case_on_the_cpu():
+    """bench/gpu.py's measurement of one case (in this process, on the CPU): timed
+    iterations, bytes per unknown, and the full solve against the direct solver."""
+    from bench import gpu
+
+    row = gpu.run_case("3d-8", "f64", 3, 10_000)
+    assert row["unknowns"] == 4734 and row["s_per_iteration"] > 0
+    assert 500 < row["bytes_per_unknown"] < 4000
+    assert row["solve_iterations"] > 0 and row["diff_to_direct"] < 1e-6
+    assert "3d-8" in gpu.fmt({**row, "status": "ok", "arch": "cpu"})
