@@ -209,7 +209,7 @@ def test_numeric_ranges(key, value, msg):
     ("geometry.drained_faces", "marrow_end", r"must be a list"),
     ("geometry.drained_faces", ["marrow_end", "callus_surfce"],
      r"item 'callus_surfce': not one of .*\(did you mean 'callus_surface'\?\)"),
-    ("solver.name", "jacobi", r"not one of auto, direct, jacobi-cg, schur-cg, taichi-ldlt"),
+    ("solver.name", "jacobi", r"not one of auto, direct, jacobi-cg, schur-cg, taichi-ldlt, mg-gmres, mf-mg"),
 ])
 def test_wrong_types(key, value, msg):
     with pytest.raises(ConfigError, match=msg):

@@ -79,6 +79,7 @@ def test_step_system_blocks_and_key(step):
 @pytest.mark.parametrize("name,opts,rtol", [("taichi-ldlt", {}, 1e-10),
                                             ("mg-gmres", {"rtol": 1e-11}, 1e-7),
                                             ("jacobi-cg", {}, 1e-7), ("schur-cg", {}, 1e-7),
+                                            ("mf-mg", {"rtol": 1e-11}, 1e-7),
                                             ("auto", {}, 1e-10)])
 def test_solvers_match_scipy_spsolve_on_the_step_system(step, name, opts, rtol):
     """Every solver on the same assembled StepSystem as scipy's spsolve, refined

@@ -130,3 +130,60 @@ def test_jacobi_minres_limits_and_bad_systems(callus):
     system.set_materials(callus[2])
     s2.prepare(system.step_system(DT))
     assert s2.op is op
+
+
+# -- the on-the-fly step operator and mf-mg ----------------------------------------------------
+def test_on_the_fly_operator_equals_the_assembled_blocks(callus):
+    from tcallus.poro.axisym_operator import AxisymStepOperator
+
+    *_, system, _, _ = callus
+    st = system.step_system(DT)  # (another test may have replaced the materials since)
+    n_u, n = st.n_u, st.n
+    x = np.random.default_rng(5).standard_normal(n)
+    xu, xp = np.where(np.arange(n) < n_u, x, 0.0), np.where(np.arange(n) >= n_u, x, 0.0)
+    A = st.matrix()
+    op = st.step_operator()
+    z = np.zeros
+    refs = {"full": (x, A @ x),
+            "u": (xu, np.concatenate([st.K @ x[:n_u], z(n - n_u)])),
+            "p": (xp, np.concatenate([z(n_u), -(st.C @ x[n_u:])])),
+            "coupling": (xp, np.concatenate([-(st.Q @ x[n_u:]), z(n - n_u)]))}
+    for block, (inp, ref) in refs.items():
+        y = op.matvec(inp, block)
+        assert np.abs(y - ref).max() <= 1e-13 * np.abs(ref).max(), block
+    # the four colours make the parallel scatter add in the serial order: bitwise equal
+    par = AxisymStepOperator(system, serial=False)
+    par.load(system, DT)
+    assert np.array_equal(par.matvec(x), op.matvec(x))
+
+
+def test_mf_mg_over_a_ramp_matches_direct_with_flat_iterations(callus):
+    cm, bc, mat, *_ = callus
+    t, f = ramp_history(500.0, 0.5, 5)
+    rd = PoroelasticModel(cm.grid, bc, mat, solver="direct").run(t, f, record=lambda _, x: x.copy())
+    solver = make_solver("mf-mg")
+    rm = PoroelasticModel(cm.grid, bc, mat, solver=solver).run(t, f, record=lambda _, x: x.copy())
+    for xd, xm in zip(rd.records, rm.records):  # the default block tolerance 5e-8
+        assert np.linalg.norm(xm - xd) <= 1e-5 * np.linalg.norm(xd)
+    tight = PoroelasticModel(cm.grid, bc, mat, solver=make_solver("mf-mg", rtol=1e-10)).run(
+        t, f, record=lambda _, x: x.copy())
+    for xd, xm in zip(rd.records, tight.records):
+        assert np.linalg.norm(xm - xd) <= 1e-8 * np.linalg.norm(xd)
+    assert 0 < max(rm.iterations) < 60, rm.iterations
+    # the day's projection history: later steps need fewer iterations than the first
+    assert rm.iterations[-1] < rm.iterations[0]
+
+
+def test_mf_mg_refuses_what_it_cannot_solve(callus):
+    from tcallus.linsolve.base import StepSystem
+
+    *_, system, _, _ = callus
+    st = system.step_system(DT)
+    bare = StepSystem(K=st.K, Q=st.Q, C=st.C, hints=st.hints, schur_mass=st.schur_mass,
+                      structure="no-operator", dt=DT)
+    with pytest.raises(SolverError, match="no matrix-free operator"):
+        make_solver("mf-mg").prepare(bare)
+    with pytest.raises(SolverError, match="grid hints"):
+        make_solver("mf-mg").prepare(StepSystem(K=st.K, Q=st.Q, C=st.C, structure="x", dt=DT))
+    with pytest.raises(ValueError, match="rtol"):
+        make_solver("mf-mg", rtol=2.0)

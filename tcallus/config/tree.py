@@ -42,7 +42,7 @@ RENAMED_KEYS: dict[str, str] = {}
 
 #: solvers that take the element operator of the small-strain step matrix only
 #: (:mod:`tcallus.linsolve.matfree`)
-MATRIX_FREE_SOLVERS = ("jacobi-cg",)
+MATRIX_FREE_SOLVERS = ("jacobi-cg", "mf-mg")
 
 
 def walk(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:

@@ -134,6 +134,10 @@ class StepSystem:
     #: builds the element matrices of the step (:class:`ElementBlocks`); None: the
     #: discretisation supplies none (the matrix-free solvers refuse the system)
     elements: Callable[[], ElementBlocks] | None = None
+    #: builds the matrix-free step operator: an object with ``matvec(x) -> A x`` (numpy,
+    #: n entries), computing A on the fly from the geometry and materials; None: the
+    #: discretisation has none (mf-mg refuses the system)
+    operator: Callable[[], object] | None = None
     _matrix: sp.csr_matrix | None = field(default=None, repr=False)
     _elements: ElementBlocks | None = field(default=None, repr=False)
 
@@ -174,6 +178,16 @@ class StepSystem:
                                   "matrix (direct, mg-gmres)")
             self._elements = self.elements()
         return self._elements
+
+    def step_operator(self):
+        """The matrix-free step operator (``operator``) set to this step system (the
+        discretisation may share one operator object between its step systems and load
+        the materials and dt of the one asked for: call this before using it)."""
+        if self.operator is None:
+            raise SolverError("this step system supplies no matrix-free operator "
+                              "(operator); use a solver that takes the assembled matrix "
+                              "(direct, mg-gmres)")
+        return self.operator()
 
     def schur_approximation(self, modulus: str = "bulk", scale: float = 1.0) -> sp.csr_matrix:
         """S^ = C + diag(schur_mass(modulus, scale)) (n_p x n_p, CSR)."""

@@ -12,6 +12,9 @@
                 preconditioner (:mod:`tcallus.linsolve.multigrid.gmres`)
 ``jacobi-cg``   matrix-free MINRES with the Jacobi preconditioner on the element
                 operator, on the device (:mod:`tcallus.linsolve.matfree`)
+``mf-mg``       GMRES with mg-gmres's block multigrid preconditioner, the finest
+                level matrix-free (the step operator computed on the fly from the
+                materials; :mod:`tcallus.linsolve.matfree.mf_mg`)
 ``schur-cg``    CG on the pressure Schur complement with inner Jacobi-PCG on the
                 assembled K (:mod:`tcallus.linsolve.cg.schur_cg`; ``jacobi-cg``
                 before the matrix-free solver, kept as its baseline)
@@ -31,6 +34,7 @@ _REGISTRY = {
     "direct": ("tcallus.linsolve.direct.solver", "DirectSolver", {"processes": "processes"}),
     "jacobi-cg": ("tcallus.linsolve.matfree.jacobi_minres", "JacobiMinres",
                   {"maxit": "max_iterations"}),
+    "mf-mg": ("tcallus.linsolve.matfree.mf_mg", "MatrixFreeMG", {"maxit": "max_iterations"}),
     "schur-cg": ("tcallus.linsolve.cg.schur_cg", "SchurJacobiCG",
                  {"rtol": "rtol", "inner_rtol": "inner_rtol", "maxit": "max_iterations"}),
     "taichi-ldlt": ("tcallus.linsolve.direct.taichi_ldlt", "TaichiLDLTSolver", {}),
@@ -44,7 +48,7 @@ SOLVERS = tuple(_REGISTRY)
 #: ``max_iterations = 0`` (the default: automatic) per solver: the limit passed (None:
 #: the solver's own, jacobi-cg's 50 x the unknowns)
 AUTOMATIC_MAX_ITERATIONS = {"jacobi-cg": None, "schur-cg": 2000, "mg-gmres": 2000,
-                            "auto": 2000}
+                            "mf-mg": 2000, "auto": 2000}
 
 
 def _check(name: str) -> None:

@@ -25,10 +25,12 @@ class SolverConfig(Section):
                       "jacobi-cg (the design's Jacobi-preconditioned Krylov solve: matrix-free "
                       "MINRES on the element operator, on the device; slow on refined grids), "
                       "schur-cg (CG on the Schur complement with inner Jacobi-PCG: the "
-                      "jacobi-cg of earlier releases), "
+                      "jacobi-cg of earlier releases), mf-mg (GMRES with the multigrid block "
+                      "preconditioner, the finest level matrix-free; small strain), "
                       "Taichi's sparse LDLT, or GMRES with geometric-multigrid block "
                       "preconditioning (Taichi kernels).",
-                      choices=("auto", "direct", "jacobi-cg", "schur-cg", "taichi-ldlt", "mg-gmres"))
+                      choices=("auto", "direct", "jacobi-cg", "schur-cg", "taichi-ldlt", "mg-gmres",
+                               "mf-mg"))
     rtol: float = param(1e-10, "Outer relative residual tolerance of schur-cg (mg-gmres and "
                         "jacobi-cg test each block against their own default).",
                         "dimensionless", min=0.0, max=1e-2, min_exclusive=True,
@@ -37,7 +39,7 @@ class SolverConfig(Section):
                               "solves of the iterative solvers.", "dimensionless", min=0.0,
                               max=1e-2, min_exclusive=True, max_exclusive=True)
     max_iterations: int = param(0, "Maximum iterations of an iterative solve; 0 = automatic "
-                                "(2000 for mg-gmres and schur-cg, 50 x the unknowns for "
+                                "(2000 for mg-gmres, mf-mg and schur-cg, 50 x the unknowns for "
                                 "jacobi-cg).", "dimensionless", min=0)
     stabilisation: float = param(0.25, "Pressure stabilisation factor f of the equal-order "
                                  "elements, beta = f h^2 / H_A (Aguilar et al. 2008); 0 = none.",

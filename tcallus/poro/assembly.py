@@ -317,11 +317,28 @@ class PoroSystem:
                 current()
                 return self.element_blocks(dt)
 
+            def operator():
+                current()
+                return self.step_operator(dt)
+
             st = StepSystem(K=self.K, Q=self.Q, C=self.pp_block(dt), hints=self.hints,
                             schur_mass=schur_mass, structure=self.structure,
-                            version=version, dt=dt, full=full, elements=elements)
+                            version=version, dt=dt, full=full, elements=elements,
+                            operator=operator)
             self._step = st
         return st
+
+    def step_operator(self, dt: float):
+        """The step matrix of ``dt`` (s) applied on the fly
+        (:class:`~tcallus.poro.axisym_operator.AxisymStepOperator`: one per system, its
+        device arrays allocated once; the current materials loaded)."""
+        from .axisym_operator import AxisymStepOperator
+
+        op = getattr(self, "_operator", None)
+        if op is None:
+            op = self._operator = AxisymStepOperator(self)
+        op.load(self, dt)
+        return op
 
     def element_blocks(self, dt: float) -> ElementBlocks:
         """The step matrix of ``dt`` (s) element by element: per active element

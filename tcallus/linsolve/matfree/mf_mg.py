@@ -1,0 +1,199 @@
+"""The ``mf-mg`` solver: GMRES with a geometric-multigrid block preconditioner, its
+finest level matrix-free.
+
+The step matrix A = [[K, -Q], [-Q^T, -C]] is applied on the fly from the geometry
+and materials (the step system's ``operator``, e.g.
+:class:`~tcallus.poro.axisym_operator.AxisymStepOperator`): no fine-level matrix is
+stored by the solver. The preconditioner is ``mg-gmres``'s block upper triangular one
+(:mod:`tcallus.linsolve.multigrid.gmres`),
+
+    y_p = -S^-1 r_p,   y_u = K^-1 (r_u + Q y_p),   S^ = C + diag(schur_mass),
+
+K^-1 and S^-1 each one V-cycle with Chebyshev smoothing on D^-1 A
+(:class:`~tcallus.linsolve.multigrid.hierarchy.Hierarchy`), whose finest-level
+products K u, Q p and C p are the matrix-free operator applied to [u; 0] and [0; p].
+The coarse levels are Galerkin products P^T A P of the assembled blocks (computed once
+per day in the setup, then only the coarse levels are kept: a quarter of the unknowns
+and less on the first coarse level), solved by dense inverse at the coarsest. GMRES is
+restarted and right-preconditioned in the block-weighted inner product
+(:func:`tcallus.linsolve.krylov.gmres`), started from the ramp's extrapolated
+iterate corrected by the minimal-residual combination of the day's earlier solutions
+(``history``; mg-gmres's ``"project"``), converged when both blocks' true residuals are below ``rtol`` times the size
+of the terms that balance in them (as ``mg-gmres``).
+
+GMRES rather than MINRES: the block-triangular preconditioner is not symmetric (the
+symmetric block-diagonal one that MINRES needs takes about twice the iterations on
+saddle-point systems; Elman, Silvester & Wathen 2014, ch. 4); the restart length bounds
+the basis memory (``restart`` x n x 8 bytes).
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..base import LinearSolver, SolverError
+from ..krylov import gmres
+from ..multigrid.hierarchy import Hierarchy, p_node_maps, prolongations, u_node_maps
+
+log = logging.getLogger(__name__)
+
+
+class _FineOperator:
+    """A level-0 'matrix' for :class:`Hierarchy`'s V-cycle: ``@`` applies a diagonal
+    block of the matrix-free step operator (``block`` "u": K u; "p": C p + d p)."""
+
+    def __init__(self, solver: "MatrixFreeMG", block: str, extra_diag: np.ndarray | None = None):
+        self.solver, self.block, self.extra = solver, block, extra_diag
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        s = self.solver
+        n_u = s.n_u
+        x = np.zeros(s.n)
+        if self.block == "u":
+            x[:n_u] = v
+            return s._apply(x, "u")[:n_u]
+        x[n_u:] = v
+        return -s._apply(x, "p")[n_u:] + self.extra * v
+
+
+class MatrixFreeMG(LinearSolver):
+    """GMRES + block geometric multigrid, the finest level matrix-free (module docstring)."""
+
+    name = "mf-mg"
+
+    def __init__(self, rtol: float = 5e-8, maxit: int = 500, restart: int = 30,
+                 u_cycle: tuple[int, int] = (2, 2), p_cycle: tuple[int, int] = (1, 1),
+                 ratio: float = 20.0, coarse_size: int = 400,
+                 schur: tuple[str, float] = ("bulk", 1.0), history: int = 10):
+        super().__init__()
+        if not 0.0 < rtol < 1.0:
+            raise ValueError(f"mf-mg: rtol={rtol} must be in (0, 1)")
+        if maxit < 1 or restart < 1:
+            raise ValueError("mf-mg: maxit and restart must be >= 1")
+        self.rtol, self.maxit, self.restart = float(rtol), int(maxit), int(restart)
+        self.u_cycle, self.p_cycle = tuple(u_cycle), tuple(p_cycle)
+        self.ratio, self.coarse_size, self.schur = float(ratio), int(coarse_size), schur
+        self.history = int(history)
+        self._P_key = None
+        self.products = 0  # matrix-free products applied (all blocks), for the bench
+
+    def _setup(self, system) -> None:
+        if system.hints is None or len(system.hints.shape) != 2:
+            raise SolverError("mf-mg: a 2-D structured node grid (grid hints) is needed for "
+                              "the prolongations")
+        if system.schur_mass is None:
+            raise SolverError("mf-mg: the step system supplies no Schur-complement diagonal "
+                              "(schur_mass)")
+        system.step_operator()  # refuses a system without one, before any work
+        if self._P_key != system.structure:
+            r, z = system.hints.axes
+            maps, tied = u_node_maps(system.hints)
+            self._Pu = prolongations(r, z, maps, tied, self.coarse_size)
+            self._Pp = prolongations(r, z, p_node_maps(system.hints, system.n_u), -1,
+                                     self.coarse_size)
+            self._P_key = system.structure
+        self.n, self.n_u = system.n, system.n_u
+        sm = system.schur_mass(*self.schur)
+        self._hu = self._hierarchy(system.K, self._Pu, self.u_cycle, _FineOperator(self, "u"))
+        S = system.C + sp.diags(sm)
+        self._hp = self._hierarchy(S.tocsr(), self._Pp, self.p_cycle,
+                                   _FineOperator(self, "p", sm))
+        self._Y = np.zeros((0, self.n))   # the projection history: A Y = W, W orthonormal
+        self._W = np.zeros((0, self.n))
+
+    def _remember(self, x: np.ndarray) -> None:
+        """Add a solution to the projection history of the day (mg-gmres's "project":
+        the next start is corrected by the minimal-residual combination of the day's
+        solutions, Fischer 1998; the matrix is fixed over the day)."""
+        if self.history == 0:
+            return
+        w = self._apply(x)
+        y = x.copy()
+        nw0 = np.linalg.norm(w)
+        if nw0 == 0:
+            return
+        for _ in range(2):
+            if self._W.shape[0]:
+                h = self._W @ w
+                w -= h @ self._W
+                y -= h @ self._Y
+        nw = np.linalg.norm(w)
+        if nw <= 1e-10 * nw0:
+            return
+        if self._W.shape[0] >= self.history:  # drop the oldest
+            self._W, self._Y = self._W[1:], self._Y[1:]
+        self._W = np.vstack([self._W, w / nw])
+        self._Y = np.vstack([self._Y, y / nw])
+
+    def _hierarchy(self, A, Ps, cycle, fine) -> Hierarchy:
+        h = Hierarchy(A, Ps, cycle, self.ratio)
+        h.As[0] = fine  # the finest level applied matrix-free from here on
+        return h
+
+    def _apply(self, x: np.ndarray, block: str = "full") -> np.ndarray:
+        self.products += 1
+        return self._op.matvec(x, block)
+
+    def _precondition_block(self, r: np.ndarray) -> np.ndarray:
+        n_u = self.n_u
+        yp = -self._hp.vcycle(r[n_u:])
+        x = np.zeros(self.n)
+        x[n_u:] = yp
+        Qy = -self._apply(x, "coupling")[:n_u]  # the u rows of A [0; y_p]: -Q y_p
+        yu = self._hu.vcycle(r[:n_u] + Qy)
+        return np.concatenate([yu, yp])
+
+    def _block_norms(self, x: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
+        n_u = self.n_u
+        xu = np.zeros(self.n)
+        xu[:n_u] = x[:n_u]
+        xp = np.zeros(self.n)
+        xp[n_u:] = x[n_u:]
+        Au, Ap = self._apply(xu), self._apply(xp)  # the u and p columns of A x
+        r = b - Au - Ap
+        nrm = np.linalg.norm
+        return (nrm(r[:n_u]), nrm(r[n_u:]), nrm(Au[:n_u]) + nrm(Ap[:n_u]) + nrm(b[:n_u]),
+                nrm(Au[n_u:]) + nrm(Ap[n_u:]) + nrm(b[n_u:]))
+
+    def _solve(self, rhs, x0):
+        self._op = self.system.step_operator()
+        n, n_u = self.n, self.n_u
+        if not np.any(rhs):
+            return np.zeros(n), 0
+        x = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64)
+        if self._W.shape[0]:
+            x = x + (self._W @ (rhs - self._apply(x))) @ self._Y
+        total = 0
+        for _ in range(20):
+            ru, rp, su, sp_ = self._block_norms(x, rhs)
+            if not (np.isfinite(ru) and np.isfinite(rp)):
+                raise SolverError("mf-mg: non-finite residual (check materials and boundary "
+                                  "conditions)")
+            rel = max(ru / su if su > 0 else 0.0, rp / sp_ if sp_ > 0 else 0.0)
+            if ru <= self.rtol * su and rp <= self.rtol * sp_:
+                self._remember(x)
+                return x, total
+            if total >= self.maxit:
+                break
+            # GMRES in the inner product weighting each block by 1 / its balance scale,
+            # to the tolerance that brings both blocks below rtol (a tenth of it: the
+            # weighted norm sums the two)
+            if not (su > 0 and sp_ > 0):  # a block without terms (a zero start and
+                # right-hand side there): the scales of the preconditioned right-hand side
+                _, _, su2, sp2 = self._block_norms(self._precondition_block(rhs), rhs)
+                su, sp_ = (su if su > 0 else su2) or 1.0, (sp_ if sp_ > 0 else sp2) or 1.0
+            w = np.concatenate([np.full(n_u, 1.0 / su), np.full(n - n_u, 1.0 / sp_)])
+            r0w = np.hypot(ru / su, rp / sp_)
+            target = 0.1 * self.rtol
+            res = gmres(self._apply, rhs, apply_M=self._precondition_block, weights=w, x0=x,
+                        atol=target, rtol=0.0, restart=self.restart,
+                        max_iterations=self.maxit - total, flexible=False,
+                        raise_on_failure=False, name="mf-mg GMRES")
+            x = res.x
+            total += res.iterations
+            if res.iterations == 0 and r0w > target:
+                break
+        raise SolverError(f"mf-mg: no convergence in {total} iterations (relative block "
+                          f"residual {rel:.2e} > {self.rtol:.1e})")

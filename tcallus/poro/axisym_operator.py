@@ -1,0 +1,223 @@
+"""The axisymmetric Q1-Q1 step matrix applied on the fly (matrix-free), element by element.
+
+y = A x for the step matrix of :mod:`tcallus.poro.assembly`,
+
+    A = [ K      -Q           ]
+        [ -Q^T   -(dt H + L + M) ]
+
+computed from the element geometry and materials at the 2 x 2 Gauss points of
+:func:`tcallus.poro.elements.element_matrices` (the same formulas, applied to the
+element's unknowns instead of formed into matrices): strain -> stress written out,
+B^T sigma, the coupling alpha p div u, Darcy k grad p, the Aguilar stabilisation
+beta grad p, the storage (1/M) p. No element or global matrix is stored: per element
+it reads 12 unknowns and 5 material values, against 144 matrix entries for the stored
+element matrices (:class:`tcallus.linsolve.matfree.ElementOperator`).
+
+The elements are scattered in four colours ((i mod 2, j mod 2): elements of one colour
+share no node), each colour a parallel loop: no atomics, and every node receives its
+contributions in the same order whatever the thread count (bitwise reproducible).
+Vectors have n + 1 entries; prescribed unknowns point to the last (read as 0, never
+written).
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+ARR = ti.types.ndarray()
+TWO_PI = 2.0 * math.pi
+#: the products of :func:`apply_step`: the whole A, or one of its blocks
+FULL, U_BLOCK, P_BLOCK, COUPLING = 0, 1, 2, 3
+MODES = {"full": FULL, "u": U_BLOCK, "p": P_BLOCK, "coupling": COUPLING}
+
+
+@ti.func
+def _sx(a):
+    return ti.select((a == 1) | (a == 2), 1.0, -1.0)
+
+
+@ti.func
+def _sy(a):
+    return ti.select(a >= 2, 1.0, -1.0)
+
+
+@ti.func
+def _element(e, r_nodes: ti.template(), z_nodes: ti.template(), node_dof: ti.template(),
+             lam_e: ti.template(), mu_e: ti.template(), perm: ti.template(),
+             alpha: ti.template(), storage: ti.template(), stab: ti.f64, dt: ti.f64,
+             x: ti.template(), y: ti.template(), mode: ti.template()):
+    nz = z_nodes.shape[0] - 1
+    n = y.shape[0] - 1
+    i = e // nz
+    j = e % nz
+    r0 = r_nodes[i]
+    hr = r_nodes[i + 1] - r0
+    z0 = z_nodes[j]
+    hz = z_nodes[j + 1] - z0
+    lam = lam_e[e]
+    mu = mu_e[e]
+    Ha = lam + 2.0 * mu
+    br = stab * hr * hr / Ha
+    bz = stab * hz * hz / Ha
+    al = alpha[e]
+    k = perm[e] * dt
+    s_ = storage[e]
+    m = nz + 1
+    d = ti.Vector([0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], dt=ti.i32)
+    v = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    for a in ti.static(range(4)):
+        ia = i + (1 if a == 1 or a == 2 else 0)
+        ja = j + (1 if a >= 2 else 0)
+        nd = ia * m + ja
+        for c in ti.static(range(3)):
+            d[3 * a + c] = node_dof[3 * nd + c]
+            v[3 * a + c] = x[node_dof[3 * nd + c]]
+    f = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    g = 1.0 / ti.sqrt(3.0)
+    for q in range(4):
+        xi = _sx(q) * g
+        eta = _sy(q) * g
+        r = r0 + 0.5 * (1.0 + xi) * hr
+        w = TWO_PI * r * 0.25 * hr * hz
+        err = 0.0
+        ezz = 0.0
+        ett = 0.0
+        gam = 0.0
+        pg = 0.0
+        dpr = 0.0
+        dpz = 0.0
+        for a in ti.static(range(4)):
+            xa = 1.0 if a == 1 or a == 2 else -1.0
+            ya = 1.0 if a >= 2 else -1.0
+            Na = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
+            dra = 0.5 * xa * (1.0 + ya * eta) / hr
+            dza = 0.5 * ya * (1.0 + xa * xi) / hz
+            if ti.static(mode != P_BLOCK and mode != COUPLING):
+                err += dra * v[3 * a]
+                ett += Na / r * v[3 * a]
+                ezz += dza * v[3 * a + 1]
+                gam += dza * v[3 * a] + dra * v[3 * a + 1]
+            if ti.static(mode != U_BLOCK):
+                pg += Na * v[3 * a + 2]
+            if ti.static(mode == FULL or mode == P_BLOCK):
+                dpr += dra * v[3 * a + 2]
+                dpz += dza * v[3 * a + 2]
+        srr = Ha * err + lam * (ezz + ett)
+        szz = Ha * ezz + lam * (err + ett)
+        stt = Ha * ett + lam * (err + ezz)
+        tau = mu * gam
+        div = err + ezz + ett
+        for a in ti.static(range(4)):
+            xa = 1.0 if a == 1 or a == 2 else -1.0
+            ya = 1.0 if a >= 2 else -1.0
+            Na = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
+            dra = 0.5 * xa * (1.0 + ya * eta) / hr
+            dza = 0.5 * ya * (1.0 + xa * xi) / hz
+            Nra = Na / r
+            if ti.static(mode == FULL or mode == U_BLOCK):
+                f[3 * a] += w * (dra * srr + Nra * stt + dza * tau)
+                f[3 * a + 1] += w * (dza * szz + dra * tau)
+            if ti.static(mode == FULL or mode == COUPLING):
+                f[3 * a] -= w * al * (dra + Nra) * pg
+                f[3 * a + 1] -= w * al * dza * pg
+            if ti.static(mode == FULL):
+                f[3 * a + 2] -= w * al * Na * div
+            if ti.static(mode == FULL or mode == P_BLOCK):
+                f[3 * a + 2] -= w * ((k + br) * dra * dpr + (k + bz) * dza * dpz + s_ * Na * pg)
+    for t in ti.static(range(12)):
+        if d[t] < n:
+            y[d[t]] += f[t]
+
+
+@ti.kernel
+def apply_step(r_nodes: ARR, z_nodes: ARR, elements: ARR, colour_ptr: ARR, node_dof: ARR,
+               lam: ARR, mu: ARR, perm: ARR, alpha: ARR, storage: ARR, stab: ti.f64,
+               dt: ti.f64, x: ARR, y: ARR, serial: ti.template(), mode: ti.template()):
+    """y = A x (the step matrix of ``dt``; module docstring), or one block of it
+    (``mode``: :data:`FULL`, :data:`U_BLOCK` K u into the u rows, :data:`P_BLOCK` -C p
+    into the p rows, :data:`COUPLING` -Q p into the u rows; the other rows 0).
+    ``elements``: the active elements sorted by colour, colour c at
+    ``colour_ptr[c] : colour_ptr[c + 1]``."""
+    ti.loop_config(serialize=serial)
+    for i in range(y.shape[0]):
+        y[i] = 0.0
+    for c in ti.static(range(4)):
+        ti.loop_config(serialize=serial)
+        for kk in range(colour_ptr[c], colour_ptr[c + 1]):
+            _element(elements[kk], r_nodes, z_nodes, node_dof, lam, mu, perm, alpha, storage,
+                     stab, dt, x, y, mode)
+
+
+class AxisymStepOperator:
+    """The step matrix of a :class:`~tcallus.poro.assembly.PoroSystem` applied on the
+    fly (:func:`apply_step`), in Taichi ndarrays: the geometry, the node-to-unknown map
+    and the colour lists once per system; the materials per :meth:`load`."""
+
+    def __init__(self, system, serial=None):
+        from ..runtime import current_arch, ensure_init
+
+        ensure_init()
+        g = system.grid
+        self.n = int(system.n)
+        self.n_u = int(system.dofs.n_u)
+        d = system.dofs
+        node_dof = np.stack([d.ur, d.uz, d.p], axis=1).reshape(-1)
+        node_dof = np.where(node_dof >= 0, node_dof, self.n).astype(np.int32)
+        act = g.active.ravel()
+        e = np.flatnonzero(act)
+        i, j = e // g.nz, e % g.nz
+        colour = (i % 2) * 2 + (j % 2)
+        order = np.argsort(colour, kind="stable")
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(colour, minlength=4))])
+        f64, i32 = ti.f64, ti.i32
+        self._r = ti.ndarray(f64, g.r_nodes.size)
+        self._z = ti.ndarray(f64, g.z_nodes.size)
+        self._r.from_numpy(g.r_nodes)
+        self._z.from_numpy(g.z_nodes)
+        self._elements = ti.ndarray(i32, max(e.size, 1))
+        self._elements.from_numpy(np.resize(e[order].astype(np.int32), max(e.size, 1)))
+        self._ptr = ti.ndarray(i32, 5)
+        self._ptr.from_numpy(ptr.astype(np.int32))
+        self._node_dof = ti.ndarray(i32, node_dof.size)
+        self._node_dof.from_numpy(node_dof)
+        self._mat = {k: ti.ndarray(f64, g.n_elements)
+                     for k in ("lam", "mu", "perm", "alpha", "storage")}
+        self.stab = float(system.stab_factor)
+        self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
+        self.x = ti.ndarray(f64, self.n + 1)
+        self.y = ti.ndarray(f64, self.n + 1)
+        self._xe = np.zeros(self.n + 1)  # host vector, its last entry 0
+        self._host = current_arch() in (None, "cpu")
+        self.dt = 0.0
+        self.load(system)
+
+    def load(self, system, dt=None) -> None:
+        """The current materials of ``system`` (and ``dt``, s, if given)."""
+        for k, arr in system._mat.items():
+            self._mat[k].copy_from(arr)
+        if dt is not None:
+            self.dt = float(dt)
+
+    def apply_device(self, x, y, block: str = "full") -> None:
+        """y = A x on device vectors of n + 1 entries (``block``: "full", or "u" K u,
+        "p" -C p, "coupling" -Q p, the other rows 0)."""
+        m = self._mat
+        apply_step(self._r, self._z, self._elements, self._ptr, self._node_dof, m["lam"],
+                   m["mu"], m["perm"], m["alpha"], m["storage"], self.stab, self.dt, x, y,
+                   self.serial, MODES[block])
+
+    def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
+        """A x, or the block ``block`` of it (:meth:`apply_device`; numpy in and out: on
+        the CPU the kernel reads and writes the numpy arrays in place, elsewhere they are
+        copied to the device and back)."""
+        xe = self._xe
+        xe[:-1] = x
+        ye = np.empty(self.n + 1)
+        if self.serial or self._host:
+            self.apply_device(xe, ye, block)
+        else:
+            self.x.from_numpy(xe)
+            self.apply_device(self.x, self.y, block)
+            ye = self.y.to_numpy()
+        return ye[:self.n]
