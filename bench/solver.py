@@ -70,7 +70,7 @@ from bench.common import PEAK_FORCE_N, RAMP_STEPS, RAMP_TIME_S, Case, setup, rel
 from tcallus.linsolve.base import LinearSolver as StepSolver, SolverError  # noqa: E402
 
 DEFAULT_SOLVERS = ("direct", "direct-superlu", "mg-gmres", "pyamg-gmres", "pypardiso", "mumps",
-                   "taichi-ldlt", "jacobi-cg", "schur-cg")
+                   "taichi-ldlt", "jacobi-cg", "schur-cg", "mf-mg")
 #: optional peers: solver name -> what installs its library
 PEERS = {"pypardiso": "pip install pypardiso", "pyamg-gmres": "pip install pyamg",
          "mumps": "pip install python-mumps (or pymumps), which builds against a system "
@@ -433,7 +433,7 @@ def warm_start_study(case: Case, ref) -> dict:
 
 
 #: solvers whose Taichi kernels compile (or load from the offline cache) on their first day
-TAICHI_SOLVERS = ("direct", "mg-gmres", "auto", "taichi-ldlt")
+TAICHI_SOLVERS = ("direct", "mg-gmres", "auto", "taichi-ldlt", "mf-mg")
 
 
 def warmup(solvers) -> float:

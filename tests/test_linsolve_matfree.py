@@ -187,3 +187,68 @@ def test_mf_mg_refuses_what_it_cannot_solve(callus):
         make_solver("mf-mg").prepare(StepSystem(K=st.K, Q=st.Q, C=st.C, structure="x", dt=DT))
     with pytest.raises(ValueError, match="rtol"):
         make_solver("mf-mg", rtol=2.0)
+
+
+def test_hex_on_the_fly_operator_equals_the_assembled_blocks():
+    """The 3D operator on the voxelised callus (voids, drained nodes, face loads)."""
+    from tcallus.healing.geometry3d import build_callus_model_3d
+    from tcallus.poro.hex8_operator import HexStepOperator
+    from tcallus.poro.structured_model import StructuredBC, StructuredPoroModel
+
+    m3 = build_callus_model_3d(h=3.0)
+    rng = np.random.default_rng(7)
+    ne = m3.grid.n_elements
+    bc = StructuredBC(fixed={(0, 0): (0,), (1, 0): (1,), (2, 0): (2,)},
+                      drained_nodes=m3.drained_nodes)
+    model = StructuredPoroModel(m3.grid, bc, E=rng.uniform(1, 1e3, ne), nu=0.3,
+                                perm=rng.uniform(1e-3, 1e-1, ne), storage=1e-3)
+    st = model.step_system(0.05)
+    n_u, n = st.n_u, st.n
+    x = rng.standard_normal(n)
+    xu, xp = np.where(np.arange(n) < n_u, x, 0.0), np.where(np.arange(n) >= n_u, x, 0.0)
+    A = st.matrix()
+    op = st.step_operator()
+    z = np.zeros
+    refs = {"full": (x, A @ x),
+            "u": (xu, np.concatenate([st.K @ x[:n_u], z(n - n_u)])),
+            "p": (xp, np.concatenate([z(n_u), -(st.C @ x[n_u:])])),
+            "coupling": (xp, np.concatenate([-(st.Q @ x[n_u:]), z(n - n_u)]))}
+    for block, (inp, ref) in refs.items():
+        y = op.matvec(inp, block)
+        assert np.abs(y - ref).max() <= 1e-12 * np.abs(ref).max(), block
+    par = HexStepOperator(model, serial=False)
+    par.load(model, 0.05)
+    y = par.matvec(x)
+    # the colours make the parallel form deterministic (bitwise on repeat); it agrees with
+    # the serial form to round-off (the two are compiled differently)
+    assert np.array_equal(par.matvec(x), y)
+    assert np.abs(y - op.matvec(x)).max() <= 1e-15 * np.abs(y).max()
+
+
+def test_n_d_prolongations_reduce_to_the_2d_ones_and_coarsen_3d_grids():
+    from tcallus.linsolve.multigrid.hierarchy import coarsen_level, coarsen_level_nd
+
+    r, z = np.array([0.0, 0.5, 1.5, 2.0, 3.0, 4.5]), np.array([0.0, 1.0, 2.5, 3.0, 4.0])
+    m = [np.arange(r.size * z.size), np.arange(r.size * z.size) + r.size * z.size]
+    P2, (rc, zc, _, _) = coarsen_level(r, z, m)
+    Pn, (axes, _, _) = coarsen_level_nd((r, z), m)
+    assert (P2 != Pn).nnz == 0 and np.array_equal(axes[0], rc) and np.array_equal(axes[1], zc)
+    # 3D: trilinear interpolation reproduces a linear field, and the grid shrinks
+    ax = (np.linspace(0, 1, 5), np.linspace(0, 2, 7), np.array([0.0, 0.3, 1.0, 1.2, 2.0]))
+    X = np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    P3, (cax, _, _) = coarsen_level_nd(ax, [np.arange(X.shape[0])])
+    Xc = np.stack(np.meshgrid(*cax, indexing="ij"), -1).reshape(-1, 3)
+    lin = lambda p: 1.0 + p[:, 0] - 2.0 * p[:, 1] + 0.5 * p[:, 2]  # noqa: E731
+    assert np.abs(P3 @ lin(Xc) - lin(X)).max() < 1e-13
+    assert P3.shape == (X.shape[0], Xc.shape[0]) and Xc.shape[0] < X.shape[0] / 4
+
+
+def test_mf_mg_on_the_3d_column_matches_direct():
+    model = c3.column_model(16, E=1.0, nu=0.2, k=1e-2, h=1.0, sigma0=0.1)
+    times = [0.05, 0.1, 0.15]
+    xd = model.run(times, [1.0, 1.0, 1.0])
+    model.solver = make_solver("mf-mg", rtol=1e-10)
+    xm = model.run(times, [1.0, 1.0, 1.0])
+    for a, b in zip(xm, xd):
+        assert np.linalg.norm(a - b) <= 1e-8 * np.linalg.norm(b)
+    assert 0 < model.solver.stats["iterations"] < 3 * 40

@@ -180,7 +180,19 @@ class StructuredPoroModel:
         C = (dt * self.Hf + self._LM).tocsr()
         return StepSystem(K=self.Kf, Q=self.Qf, C=C, hints=self.hints,
                           schur_mass=self.schur_mass, structure=("structured", id(self)),
-                          dt=dt, elements=lambda: self.element_blocks(dt))
+                          dt=dt, elements=lambda: self.element_blocks(dt),
+                          operator=lambda: self.step_operator(dt))
+
+    def step_operator(self, dt: float):
+        """The step matrix of ``dt`` (s) applied on the fly
+        (:class:`~tcallus.poro.hex8_operator.HexStepOperator`, one per model)."""
+        from .hex8_operator import HexStepOperator
+
+        op = getattr(self, "_operator", None)
+        if op is None:
+            op = self._operator = HexStepOperator(self)
+        op.load(self, dt)
+        return op
 
     def schur_mass(self, modulus: str = "bulk", scale: float = 1.0) -> np.ndarray:
         """(n_p,): the lumped mass over the drained modulus, alpha^2 vol / (8 K_dr) per

@@ -14,8 +14,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def day0_ifs(h: float, config=None) -> dict:
-    """{h, ifs_2d, ifs_3d, ratio, elements_3d, unknowns_3d} at spacing ``h`` (mm)."""
+def day0_ifs(h: float, config=None, solver=None, return_state: bool = False) -> dict:
+    """{h, ifs_2d, ifs_3d, ratio, elements_3d, unknowns_3d, solve_s, iterations} at
+    spacing ``h`` (mm); ``solver``: the 3D model's linear solver (default: the direct
+    solver), e.g. ``make_solver("mf-mg")``; ``return_state``: also ``x``, the state at
+    peak load."""
+    import time
+
     from ..config import Config
     from ..healing import geometry as geo
     from ..healing.geometry3d import build_callus_model_3d
@@ -50,11 +55,15 @@ def day0_ifs(h: float, config=None) -> dict:
                       drained_nodes=m3.drained_nodes,
                       face_tractions=[(m3.load_faces, m3.load_areas, 2, traction)])
     model = StructuredPoroModel(m3.grid, bc, E=E, nu=nu, perm=perm,
-                                stab_factor=cfg.solver.stabilisation)
+                                stab_factor=cfg.solver.stabilisation, solver=solver)
     times, forces = ramp_history(float(lo.peak_force), float(lo.ramp_time), int(lo.ramp_steps))
+    t0 = time.perf_counter()
     x = model.run(times, forces / float(lo.peak_force))[-1]
+    solve_s = time.perf_counter() - t0
     u, _ = model.nodal(x)
     ifs3 = m3.interfragmentary_strain(u)
     model.solver.close()
     return {"h": float(h), "ifs_2d": float(r2.ifs), "ifs_3d": ifs3, "ratio": ifs3 / float(r2.ifs),
-            "elements_3d": int(m3.grid.active.sum()), "unknowns_3d": model.n_u + model.n_p}
+            "elements_3d": int(m3.grid.active.sum()), "unknowns_3d": model.n_u + model.n_p,
+            "solve_s": solve_s, "iterations": int(model.solver.stats["iterations"]),
+            **({"x": x} if return_state else {})}

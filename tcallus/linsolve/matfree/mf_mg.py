@@ -35,7 +35,7 @@ import scipy.sparse as sp
 
 from ..base import LinearSolver, SolverError
 from ..krylov import gmres
-from ..multigrid.hierarchy import Hierarchy, p_node_maps, prolongations, u_node_maps
+from ..multigrid.hierarchy import Hierarchy, p_node_maps, prolongations_nd, u_node_maps
 
 log = logging.getLogger(__name__)
 
@@ -80,19 +80,19 @@ class MatrixFreeMG(LinearSolver):
         self.products = 0  # matrix-free products applied (all blocks), for the bench
 
     def _setup(self, system) -> None:
-        if system.hints is None or len(system.hints.shape) != 2:
-            raise SolverError("mf-mg: a 2-D structured node grid (grid hints) is needed for "
-                              "the prolongations")
+        if system.hints is None:
+            raise SolverError("mf-mg: a structured node grid (grid hints) is needed for the "
+                              "prolongations")
         if system.schur_mass is None:
             raise SolverError("mf-mg: the step system supplies no Schur-complement diagonal "
                               "(schur_mass)")
         system.step_operator()  # refuses a system without one, before any work
         if self._P_key != system.structure:
-            r, z = system.hints.axes
+            axes = system.hints.axes  # 2D or 3D
             maps, tied = u_node_maps(system.hints)
-            self._Pu = prolongations(r, z, maps, tied, self.coarse_size)
-            self._Pp = prolongations(r, z, p_node_maps(system.hints, system.n_u), -1,
-                                     self.coarse_size)
+            self._Pu = prolongations_nd(axes, maps, tied, self.coarse_size)
+            self._Pp = prolongations_nd(axes, p_node_maps(system.hints, system.n_u), -1,
+                                        self.coarse_size)
             self._P_key = system.structure
         self.n, self.n_u = system.n, system.n_u
         sm = system.schur_mass(*self.schur)

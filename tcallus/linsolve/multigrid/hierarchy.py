@@ -48,11 +48,24 @@ def coarsen_level(r: np.ndarray, z: np.ndarray, maps: list[np.ndarray], tied: in
     several nodes (-1: none). Returns ``P`` (n_fine x n_coarse, CSR) and the
     coarse ``(r, z, maps, tied)``.
     """
-    kr, Pr = coarsen_axis(r) if r.size > 3 else _identity_axis(r)
-    kz, Pz = coarsen_axis(z) if z.size > 3 else _identity_axis(z)
-    Pn = sp.kron(Pr, Pz, format="coo")  # node interpolation
-    ncn = kr.size * kz.size
-    coincident = (kr[:, None] * z.size + kz[None, :]).ravel()  # fine node at each coarse node
+    P, ((rc, zc), cmaps, tied_c) = coarsen_level_nd((r, z), maps, tied)
+    return P, (rc, zc, cmaps, tied_c)
+
+
+def coarsen_level_nd(axes, maps: list[np.ndarray], tied: int = -1):
+    """:func:`coarsen_level` on a node grid of any dimension: ``axes`` the node
+    coordinates per axis (nodes in C order); returns ``P`` and the coarse
+    ``(axes, maps, tied)``. Every axis of more than 3 nodes is coarsened."""
+    parts = [coarsen_axis(x) if x.size > 3 else _identity_axis(x) for x in axes]
+    keeps = [k for k, _ in parts]
+    Pn = parts[0][1]
+    for _, P1 in parts[1:-1]:
+        Pn = sp.kron(Pn, P1, format="csr")
+    Pn = sp.kron(Pn, parts[-1][1], format="coo") if len(parts) > 1 else Pn.tocoo()
+    ncn = int(np.prod([k.size for k in keeps]))
+    # the fine node at each coarse node
+    coincident = np.ravel_multi_index(tuple(np.meshgrid(*keeps, indexing="ij")),
+                                      tuple(x.size for x in axes)).ravel()
     ncomp = len(maps)
     state = np.full((ncn, ncomp), -2, dtype=np.int64)  # 0 free, -1 fixed, -3 tied, -2 none
     for c, m in enumerate(maps):
@@ -95,7 +108,7 @@ def coarsen_level(r: np.ndarray, z: np.ndarray, maps: list[np.ndarray], tied: in
     P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(n_f, n_c))
     P.sum_duplicates()
-    return P, (r[kr], z[kz], cmaps, tied_c)
+    return P, (tuple(x[k] for x, k in zip(axes, keeps)), cmaps, tied_c)
 
 
 def u_node_maps(hints) -> tuple[list[np.ndarray], int]:
@@ -128,6 +141,21 @@ def prolongations(r, z, maps, tied=-1, coarse_size: int = 400, max_levels: int =
     n = 1 + max(int(m.max()) for m in maps)
     while n > coarse_size and len(Ps) + 1 < max_levels and (r.size > 3 or z.size > 3):
         P, (r, z, maps, tied) = coarsen_level(r, z, maps, tied)
+        if P.shape[1] >= 0.9 * n:  # no real coarsening left
+            break
+        Ps.append(P)
+        n = P.shape[1]
+    return Ps
+
+
+def prolongations_nd(axes, maps, tied=-1, coarse_size: int = 400, max_levels: int = 16,
+                     ) -> list[sp.csr_matrix]:
+    """:func:`prolongations` on a node grid of any dimension (``axes``)."""
+    Ps = []
+    n = 1 + max(int(m.max()) for m in maps)
+    axes = tuple(axes)
+    while n > coarse_size and len(Ps) + 1 < max_levels and any(x.size > 3 for x in axes):
+        P, (axes, maps, tied) = coarsen_level_nd(axes, maps, tied)
         if P.shape[1] >= 0.9 * n:  # no real coarsening left
             break
         Ps.append(P)

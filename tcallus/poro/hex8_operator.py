@@ -1,0 +1,209 @@
+"""The 3D hexahedral Q1-Q1 step matrix applied on the fly (matrix-free), element by element.
+
+The 3D counterpart of :mod:`tcallus.poro.axisym_operator`: y = A x for the step matrix
+of :class:`~tcallus.poro.structured_model.StructuredPoroModel`,
+A = [[K, -Q], [-Q^T, -(dt H + L + M)]], from the formulas of
+:func:`tcallus.poro.hex8.element_matrices` applied to the element's 32 unknowns at the
+2 x 2 x 2 Gauss points (strain -> stress written out): no element matrix (1,024 values
+per element) is stored, only the geometry, 5 materials per element and the node-to-
+unknown map. Eight colours ((i, j, k) mod 2: elements of one colour share no node)
+scattered one after another, each in parallel: no atomics; the parallel form repeats
+bitwise and agrees with the serial (one-thread) form to round-off.
+Vectors have n + 1 entries; prescribed unknowns point to the last (read as 0, never
+written).
+"""
+import numpy as np
+import taichi as ti
+
+from .axisym_operator import COUPLING, FULL, MODES, P_BLOCK, U_BLOCK
+from .hex8 import _shape
+
+ARR = ti.types.ndarray()
+
+
+@ti.func
+def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
+             node_dof: ti.template(), lam_e: ti.template(), mu_e: ti.template(),
+             perm: ti.template(), alpha: ti.template(), storage: ti.template(), stab: ti.f64,
+             dt: ti.f64, x: ti.template(), y: ti.template(), mode: ti.template()):
+    ny = yn.shape[0] - 1
+    nz = zn.shape[0] - 1
+    n = y.shape[0] - 1
+    i = e // (ny * nz)
+    j = (e // nz) % ny
+    k = e % nz
+    hx = xn[i + 1] - xn[i]
+    hy = yn[j + 1] - yn[j]
+    hz = zn[k + 1] - zn[k]
+    lam = lam_e[e]
+    mu = mu_e[e]
+    Ha = lam + 2.0 * mu
+    bx = stab * hx * hx / Ha
+    by = stab * hy * hy / Ha
+    bz = stab * hz * hz / Ha
+    al = alpha[e]
+    kk = perm[e] * dt
+    s_ = storage[e]
+    w = 0.125 * hx * hy * hz
+    g = 1.0 / ti.sqrt(3.0)
+    # runtime loops only (no unrolled local arrays: the kernel compiles in seconds); each
+    # Gauss point reads the element's unknowns and adds its share to the rows directly
+    # (the colouring makes the writes race-free)
+    for q in range(8):
+        xi = (2.0 * ti.cast(q & 1, ti.f64) - 1.0) * g
+        eta = (2.0 * ti.cast((q >> 1) & 1, ti.f64) - 1.0) * g
+        zeta = (2.0 * ti.cast((q >> 2) & 1, ti.f64) - 1.0) * g
+        exx = 0.0
+        eyy = 0.0
+        ezz = 0.0
+        gxy = 0.0
+        gyz = 0.0
+        gxz = 0.0
+        pg = 0.0
+        px = 0.0
+        py = 0.0
+        pz = 0.0
+        for a in range(8):
+            nd = ((i + (a & 1)) * (ny + 1) + j + ((a >> 1) & 1)) * (nz + 1) + k + ((a >> 2) & 1)
+            Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
+            if ti.static(mode != P_BLOCK and mode != COUPLING):
+                ux = x[node_dof[4 * nd]]
+                uy = x[node_dof[4 * nd + 1]]
+                uz = x[node_dof[4 * nd + 2]]
+                exx += ax * ux
+                eyy += ay * uy
+                ezz += az * uz
+                gxy += ay * ux + ax * uy
+                gyz += az * uy + ay * uz
+                gxz += az * ux + ax * uz
+            if ti.static(mode != U_BLOCK):
+                pv = x[node_dof[4 * nd + 3]]
+                pg += Na * pv
+                if ti.static(mode == FULL or mode == P_BLOCK):
+                    px += ax * pv
+                    py += ay * pv
+                    pz += az * pv
+        div = exx + eyy + ezz
+        sxx = lam * div + 2.0 * mu * exx
+        syy = lam * div + 2.0 * mu * eyy
+        szz = lam * div + 2.0 * mu * ezz
+        txy = mu * gxy
+        tyz = mu * gyz
+        txz = mu * gxz
+        for a in range(8):
+            nd = ((i + (a & 1)) * (ny + 1) + j + ((a >> 1) & 1)) * (nz + 1) + k + ((a >> 2) & 1)
+            Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            fp = 0.0
+            if ti.static(mode == FULL or mode == U_BLOCK):
+                fx += w * (ax * sxx + ay * txy + az * txz)
+                fy += w * (ax * txy + ay * syy + az * tyz)
+                fz += w * (ax * txz + ay * tyz + az * szz)
+            if ti.static(mode == FULL or mode == COUPLING):
+                fx -= w * al * ax * pg
+                fy -= w * al * ay * pg
+                fz -= w * al * az * pg
+            if ti.static(mode == FULL):
+                fp -= w * al * Na * div
+            if ti.static(mode == FULL or mode == P_BLOCK):
+                fp -= w * ((kk + bx) * ax * px + (kk + by) * ay * py + (kk + bz) * az * pz
+                           + s_ * Na * pg)
+            if ti.static(mode != P_BLOCK):
+                for c in ti.static(range(3)):
+                    dd = node_dof[4 * nd + c]
+                    if dd < n:
+                        y[dd] += (fx, fy, fz)[c]
+            if ti.static(mode == FULL or mode == P_BLOCK):
+                dd = node_dof[4 * nd + 3]
+                if dd < n:
+                    y[dd] += fp
+
+
+@ti.kernel
+def apply_step(xn: ARR, yn: ARR, zn: ARR, elements: ARR, colour_ptr: ARR, node_dof: ARR,
+               lam: ARR, mu: ARR, perm: ARR, alpha: ARR, storage: ARR, stab: ti.f64,
+               dt: ti.f64, x: ARR, y: ARR, serial: ti.template(), mode: ti.template()):
+    """y = A x or one block of it (``mode`` as :func:`tcallus.poro.axisym_operator.apply_step`);
+    ``elements`` sorted by colour, colour c at ``colour_ptr[c] : colour_ptr[c + 1]``."""
+    ti.loop_config(serialize=serial)
+    for i in range(y.shape[0]):
+        y[i] = 0.0
+    for c in ti.static(range(8)):
+        ti.loop_config(serialize=serial)
+        for kk in range(colour_ptr[c], colour_ptr[c + 1]):
+            _element(elements[kk], xn, yn, zn, node_dof, lam, mu, perm, alpha, storage, stab,
+                     dt, x, y, mode)
+
+
+class HexStepOperator:
+    """The step matrix of a :class:`~tcallus.poro.structured_model.StructuredPoroModel`
+    applied on the fly (:func:`apply_step`); the same interface as
+    :class:`~tcallus.poro.axisym_operator.AxisymStepOperator`."""
+
+    def __init__(self, model, serial=None):
+        from ..runtime import current_arch, ensure_init
+        from .elasticity import lame
+
+        ensure_init()
+        g = model.grid
+        self.n = int(model.n_u + model.n_p)
+        self.n_u = int(model.n_u)
+        nd = np.asarray(model.hints.node_dofs).reshape(-1)
+        nd = np.where(nd >= 0, nd, self.n).astype(np.int32)
+        e = np.flatnonzero(g.active.ravel())
+        nx, ny, nz = g.shape
+        i, j, k = e // (ny * nz), (e // nz) % ny, e % nz
+        colour = (i % 2) * 4 + (j % 2) * 2 + (k % 2)
+        order = np.argsort(colour, kind="stable")
+        ptr = np.concatenate([[0], np.cumsum(np.bincount(colour, minlength=8))])
+        f64, i32 = ti.f64, ti.i32
+        self._axes = []
+        for a in g.axes:
+            arr = ti.ndarray(f64, a.size)
+            arr.from_numpy(np.asarray(a, dtype=np.float64))
+            self._axes.append(arr)
+        self._elements = ti.ndarray(i32, max(e.size, 1))
+        self._elements.from_numpy(np.resize(e[order].astype(np.int32), max(e.size, 1)))
+        self._ptr = ti.ndarray(i32, 9)
+        self._ptr.from_numpy(ptr.astype(np.int32))
+        self._node_dof = ti.ndarray(i32, nd.size)
+        self._node_dof.from_numpy(nd)
+        lam, mu = lame(model.E, model.nu)
+        self._mat = {}
+        for name, val in (("lam", lam), ("mu", mu), ("perm", model.perm),
+                          ("alpha", model.alpha), ("storage", model.storage)):
+            arr = ti.ndarray(f64, g.n_elements)
+            arr.from_numpy(np.ascontiguousarray(val, dtype=np.float64))
+            self._mat[name] = arr
+        self.stab = float(model.stab_factor)
+        self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
+        self._host = current_arch() in (None, "cpu")
+        self.x = ti.ndarray(f64, self.n + 1)
+        self.y = ti.ndarray(f64, self.n + 1)
+        self._xe = np.zeros(self.n + 1)
+        self.dt = 0.0
+
+    def load(self, model, dt=None) -> None:
+        """The time step ``dt`` (s) (the model's materials are fixed at construction)."""
+        if dt is not None:
+            self.dt = float(dt)
+
+    def apply_device(self, x, y, block: str = "full") -> None:
+        m = self._mat
+        apply_step(*self._axes, self._elements, self._ptr, self._node_dof, m["lam"], m["mu"],
+                   m["perm"], m["alpha"], m["storage"], self.stab, self.dt, x, y,
+                   self.serial, MODES[block])
+
+    def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
+        xe = self._xe
+        xe[:-1] = x
+        ye = np.empty(self.n + 1)
+        if self.serial or self._host:
+            self.apply_device(xe, ye, block)
+        else:
+            self.x.from_numpy(xe)
+            self.apply_device(self.x, self.y, block)
+            ye = self.y.to_numpy()
+        return ye[:self.n]
