@@ -182,3 +182,34 @@ def test_day0_3d_axial_is_close_to_the_axisymmetric_model():
     r = day0_ifs(2.0)
     assert 0.94 < r["ratio"] < 1.0
     assert r["ifs_2d"] == pytest.approx(0.18240443306433876, rel=1e-6)
+
+
+def test_torsion_constant_of_a_square_and_of_the_voxel_ring():
+    """The 2D warping solve of tcallus.verify.tube3d: a solid square of side a has
+    Saint-Venant's J = 0.140577 a^4 (series solution, e.g. Timoshenko & Goodier); the
+    voxelised ring's J lies below its polar moment and approaches it as h falls."""
+    from tcallus.grids import StructuredGrid
+    from tcallus.verify import tube3d
+
+    a = 10.0
+    xy = np.linspace(-a / 2, a / 2, 41)
+    sq = StructuredGrid((xy, xy, np.array([0.0, 1.0])))
+    assert tube3d.torsion_constant(sq) == pytest.approx(0.140577 * a ** 4, rel=5e-3)
+    ratios = []
+    for h in (3.0, 1.5, 0.75):
+        g = tube3d.tube_grid(h, 3.0)
+        ratios.append(tube3d.torsion_constant(g) / tube3d.section(g)["J"])
+    assert all(r < 1 for r in ratios) and ratios[0] < ratios[1] < ratios[2]
+    ring = np.pi / 2 * (tube3d.R_OUT ** 4 - tube3d.R_IN ** 4)
+    g = tube3d.tube_grid(0.75, 3.0)
+    assert tube3d.section(g)["J"] == pytest.approx(ring, rel=0.03)
+
+
+def test_voxel_tube_bends_and_twists_as_beam_theory_at_a_coarse_spacing():
+    from tcallus.verify import tube3d
+
+    b = tube3d.tube_bending(3.0)
+    t = tube3d.tube_torsion(3.0)
+    assert b["rel_error"] < 0.03 and t["rel_error"] < 0.03, (b["rel_error"], t["rel_error"])
+    # against the polar moment instead, the staircase shows: the tube is softer
+    assert t["vs_polar"] > 0.05

@@ -19,7 +19,8 @@ def test_every_builtin_case_passes_at_defaults(default_rows):
     assert {r.case for r in default_rows} == {"terzaghi", "unconfined_creep", "unconfined_ramp",
                                               "undrained_step", "large_patch",
                                               "large_small_load", "large_consolidation",
-                                              "hex_patch", "terzaghi_3d"} | set(CELL_CASES)
+                                              "hex_patch", "terzaghi_3d", "tube_bending",
+                                              "tube_torsion"} | set(CELL_CASES)
     bad = [(r.case, r.quantity, r.rel_error, r.tolerance) for r in default_rows if not r.passed]
     assert not bad, bad
     for r in default_rows:

@@ -45,8 +45,9 @@ class StructuredBC:
     #: nodes drained besides the faces (bool, n_nodes; e.g. a staircase surface)
     drained_nodes: np.ndarray | None = None
     #: tractions on explicit element faces: (face nodes (n, 4), face areas (n,) mm^2,
-    #: component, MPa), as :meth:`StructuredGrid.boundary_faces` gives them
-    face_tractions: Sequence[tuple[np.ndarray, np.ndarray, int, float]] = ()
+    #: component, MPa, or an array of one traction per face), as
+    #: :meth:`StructuredGrid.boundary_faces` gives them
+    face_tractions: Sequence[tuple[np.ndarray, np.ndarray, int, float | np.ndarray]] = ()
 
 
 class StructuredPoroModel:
@@ -145,7 +146,12 @@ class StructuredPoroModel:
                  for (axis, side), comp, value in self.bc.traction]
         for faces, area, comp, value in [*loads, *self.bc.face_tractions]:
             share = np.repeat(area / faces.shape[1], faces.shape[1])  # exact for Q1
-            np.add.at(F, 3 * faces.ravel() + int(comp), float(value) * share)
+            if np.ndim(value) == 0:
+                np.add.at(F, 3 * faces.ravel() + int(comp), float(value) * share)
+            else:  # a traction per face (MPa), e.g. the shear stress of a torque
+                v = np.repeat(np.broadcast_to(np.asarray(value, dtype=float),
+                                              (faces.shape[0],)), faces.shape[1])
+                np.add.at(F, 3 * faces.ravel() + int(comp), v * share)
         self.unit_load = F[self.u_index]
         ui, pi = self.u_index, self.p_index
         self.Kf = self.K[ui][:, ui].tocsr()

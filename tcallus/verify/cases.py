@@ -251,3 +251,9 @@ from .column3d import HEX_CASES  # noqa: E402
 
 CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
               for name, (fn, extra) in HEX_CASES.items()})
+
+# the 3D model in bending and torsion (a voxelised cortex tube): tcallus.verify.tube3d
+from .tube3d import TUBE_CASES  # noqa: E402
+
+CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
+              for name, (fn, extra) in TUBE_CASES.items()})

@@ -1,0 +1,216 @@
+"""Verification of the 3D hexahedral model in bending and torsion: a voxelised tube.
+
+The cortex tube of the paper's tibia (outer radius 15 mm, inner 9 mm), voxelised on a
+uniform 3D grid of spacing h over its full cross-section (a voxel belongs to the tube
+when its centre does), length ``length`` along z, clamped at z = 0 (all displacement
+components zero), linear elastic (every node drained: the u-p model without pressure
+unknowns), loaded on its end face z = L:
+
+* ``tube_bending``: a transverse force P along x as a uniform shear traction on the end
+  faces; the tip deflection (the area-weighted mean u_x over the end face) against
+  Timoshenko's cantilever, P L^3 / (3 E I) + P L / (kappa G A), with A and I of the
+  voxelised section (the voxels' areas and second moments about the section's axis,
+  h^4 / 12 each about its own centre) and Cowper's (1966) shear coefficient of a
+  hollow circular section, kappa = 6 (1 + nu)(1 + m^2)^2 / ((7 + 6 nu)(1 + m^2)^2 +
+  (20 + 12 nu) m^2), m = r_i / r_o;
+* ``tube_torsion``: a torque T as the shear traction T r / J_p on the end faces
+  (tangential, linear in the radius); the end rotation (least squares over the end
+  face's nodes: sum (x u_y - y u_x) / sum (x^2 + y^2)) against T L / (G J) with J the
+  Saint-Venant torsion constant of the voxelised section (:func:`torsion_constant`: its
+  warping function on the same voxels in 2D). A staircase ring warps at its steps, so
+  J < J_p, its polar moment; J -> J_p of the smooth ring as h -> 0 (reported too).
+
+Both are solved at ``h``, ``h / 1.5`` (and finer where asked) to show the convergence;
+the clamped end's local restraint of the Poisson contraction adds an O(D / L) stiffening
+that the length (L / D = 5 by default) keeps to about 1 %.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..grids.structured import StructuredGrid
+from ..poro.structured_model import StructuredBC, StructuredPoroModel
+
+R_OUT, R_IN = 15.0, 9.0
+
+
+def tube_grid(h: float, length: float, r_out: float = R_OUT, r_in: float = R_IN
+              ) -> StructuredGrid:
+    """The voxelised tube: a uniform grid of spacing ~h over [-r_out, r_out]^2 x [0, L]."""
+    n = max(2, int(round(2 * r_out / h)))
+    nz = max(2, int(round(length / h)))
+    xy = np.linspace(-r_out, r_out, n + 1)
+    z = np.linspace(0.0, length, nz + 1)
+    c = 0.5 * (xy[1:] + xy[:-1])
+    rr = np.hypot(c[:, None], c[None, :])
+    ring = (rr >= r_in) & (rr <= r_out)
+    active = np.repeat(ring[:, :, None], nz, axis=2)
+    return StructuredGrid((xy, xy, z), active=active)
+
+
+def section(grid: StructuredGrid) -> dict:
+    """Area A, second moment I (about the y axis: bending along x) and polar moment J_p
+    of the voxelised section (mm^2, mm^4)."""
+    xy = grid.axes[0]
+    c = 0.5 * (xy[1:] + xy[:-1])
+    h = np.diff(xy)
+    ring = grid.active[:, :, 0]
+    ax = (h[:, None] * h[None, :])[ring]
+    X = np.broadcast_to(c[:, None], ring.shape)[ring]
+    Y = np.broadcast_to(c[None, :], ring.shape)[ring]
+    hx = np.broadcast_to(h[:, None], ring.shape)[ring]
+    hy = np.broadcast_to(h[None, :], ring.shape)[ring]
+    I_y = float(np.sum(ax * X ** 2 + hy * hx ** 3 / 12.0))
+    I_x = float(np.sum(ax * Y ** 2 + hx * hy ** 3 / 12.0))
+    return {"A": float(ax.sum()), "I": I_y, "J": I_x + I_y}
+
+
+def torsion_constant(grid: StructuredGrid) -> float:
+    """Saint-Venant's torsion constant of the voxelised section (mm^4): the warping
+    function psi of the section (bilinear squares on the same voxels, the Neumann
+    problem int grad psi . grad v = int (y dv/dx - x dv/dy), psi fixed at one node),
+    J = J_p - int |grad psi|^2. A staircase ring warps where its steps are, so J < J_p;
+    J -> J_p of the smooth ring as h -> 0."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    xy = grid.axes[0]
+    ring = grid.active[:, :, 0]
+    n1 = xy.size
+    ii, jj = np.nonzero(ring)
+    nodes = np.stack([ii * n1 + jj, (ii + 1) * n1 + jj, (ii + 1) * n1 + jj + 1,
+                      ii * n1 + jj + 1], axis=1)  # counter-clockwise
+    used, local = np.unique(nodes, return_inverse=True)
+    local = local.reshape(nodes.shape)
+    sx = np.array([-1.0, 1.0, 1.0, -1.0])
+    sy = np.array([-1.0, -1.0, 1.0, 1.0])
+    g = 1.0 / np.sqrt(3.0)
+    rows, cols, vals = [], [], []
+    f = np.zeros(used.size)
+    for e in range(ii.size):
+        x0, x1, y0, y1 = xy[ii[e]], xy[ii[e] + 1], xy[jj[e]], xy[jj[e] + 1]
+        hx, hy = x1 - x0, y1 - y0
+        Ke = np.zeros((4, 4))
+        fe = np.zeros(4)
+        for xi in (-g, g):
+            for eta in (-g, g):
+                w = 0.25 * hx * hy
+                x = x0 + 0.5 * (1 + xi) * hx
+                y = y0 + 0.5 * (1 + eta) * hy
+                dx = 0.5 * sx * (1 + sy * eta) / hx
+                dy = 0.5 * sy * (1 + sx * xi) / hy
+                Ke += w * (np.outer(dx, dx) + np.outer(dy, dy))
+                fe += w * (y * dx - x * dy)
+        rows.append(np.repeat(local[e], 4))
+        cols.append(np.tile(local[e], 4))
+        vals.append(Ke.ravel())
+        np.add.at(f, local[e], fe)
+    K = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(used.size, used.size))
+    free = np.arange(1, used.size)  # psi = 0 at the first node
+    psi = np.zeros(used.size)
+    psi[free] = spla.spsolve(K[free][:, free].tocsc(), f[free])
+    return section(grid)["J"] - float(psi @ (K @ psi))
+
+
+def _model(grid: StructuredGrid, E: float, nu: float, tractions, solver=None):
+    bc = StructuredBC(fixed={(2, 0): (0, 1, 2)}, drained_nodes=np.ones(grid.n_nodes, bool),
+                      face_tractions=tractions)
+    return StructuredPoroModel(grid, bc, E=E, nu=nu, perm=1.0, solver=solver)
+
+
+def cowper_kappa(nu: float, m: float) -> float:
+    """Cowper's shear coefficient of a hollow circular section (m = r_i / r_o)."""
+    a = (1 + m * m) ** 2
+    return 6 * (1 + nu) * a / ((7 + 6 * nu) * a + (20 + 12 * nu) * m * m)
+
+
+def tube_bending(h: float, length: float = 150.0, E: float = 1000.0, nu: float = 0.3,
+                 force: float = 10.0, solver=None) -> dict:
+    """Tip deflection of the voxel tube cantilever against Timoshenko (module docstring)."""
+    g = tube_grid(h, length)
+    faces, area = g.boundary_faces(2, 1)
+    m = _model(g, E, nu, [(faces, area, 0, force / float(area.sum()))], solver)
+    (x,) = m.run([1.0], [1.0])
+    u, _ = m.nodal(x)
+    share = np.zeros(g.n_nodes)
+    np.add.at(share, faces.ravel(), np.repeat(area / faces.shape[1], faces.shape[1]))
+    tip = float(share @ u[:, 0] / share.sum())
+    s = section(g)
+    G = E / (2 * (1 + nu))
+    kappa = cowper_kappa(nu, R_IN / R_OUT)
+    ref = force * length ** 3 / (3 * E * s["I"]) + force * length / (kappa * G * s["A"])
+    m.solver.close()
+    return {"h": float(np.diff(g.axes[0])[0]), "deflection": tip, "reference": ref,
+            "rel_error": abs(tip - ref) / ref, "unknowns": m.n_u + m.n_p, **s}
+
+
+def tube_torsion(h: float, length: float = 150.0, E: float = 1000.0, nu: float = 0.3,
+                 torque: float = 100.0, solver=None) -> dict:
+    """End rotation of the voxel tube under a torque against T L / (G J_p)."""
+    g = tube_grid(h, length)
+    faces, area = g.boundary_faces(2, 1)
+    s = section(g)
+    X = g.node_coordinates()
+    fc = X[faces].mean(axis=1)  # face centres
+    tau = torque / s["J"]
+    m = _model(g, E, nu, [(faces, area, 0, -tau * fc[:, 1]), (faces, area, 1, tau * fc[:, 0])],
+               solver)
+    (x,) = m.run([1.0], [1.0])
+    u, _ = m.nodal(x)
+    nodes = np.unique(faces)
+    xn, yn = X[nodes, 0], X[nodes, 1]
+    phi = float(np.sum(xn * u[nodes, 1] - yn * u[nodes, 0]) / np.sum(xn ** 2 + yn ** 2))
+    G = E / (2 * (1 + nu))
+    J_sv = torsion_constant(g)
+    ref = torque * length / (G * J_sv)
+    m.solver.close()
+    return {"h": float(np.diff(g.axes[0])[0]), "rotation": phi, "reference": ref,
+            "rel_error": abs(phi - ref) / ref, "unknowns": m.n_u + m.n_p, "J_sv": J_sv,
+            "vs_polar": abs(phi - torque * length / (G * s["J"])) / (torque * length / (G * s["J"])),
+            **s}
+
+
+def _levels(p: dict) -> list[float]:
+    """The spacings of a case: 1.5 h and h (h = ``size``, mm)."""
+    h = float(p["size"])
+    return [1.5 * h, h]
+
+
+def case_tube_bending(p: dict) -> list[dict]:
+    rs = [tube_bending(h, E=p["E"], nu=p["nu"], force=p["load"]) for h in _levels(p)]
+    c, f = rs
+    return [dict(case="tube_bending", quantity=f"tip deflection vs Timoshenko (voxelised "
+                 f"section, Cowper kappa), h = {f['h']:.2f} mm", rel_error=f["rel_error"],
+                 tolerance=p["tolerance"], value=f["deflection"], reference=f["reference"]),
+            dict(case="tube_bending", quantity=f"error falls with h: {c['h']:.2f} -> "
+                 f"{f['h']:.2f} mm ({c['rel_error']:.4f} -> {f['rel_error']:.4f})",
+                 rel_error=max(0.0, f["rel_error"] - c["rel_error"]), tolerance=1e-12,
+                 value=f["rel_error"], reference=c["rel_error"])]
+
+
+def case_tube_torsion(p: dict) -> list[dict]:
+    rs = [tube_torsion(h, E=p["E"], nu=p["nu"], torque=p["load"]) for h in _levels(p)]
+    c, f = rs
+    return [dict(case="tube_torsion", quantity=f"end rotation vs T L / (G J), J of the "
+                 f"voxelised section (Saint-Venant), h = {f['h']:.2f} mm",
+                 rel_error=f["rel_error"], tolerance=p["tolerance"], value=f["rotation"],
+                 reference=f["reference"]),
+            dict(case="tube_torsion", quantity=f"error falls with h: {c['h']:.2f} -> "
+                 f"{f['h']:.2f} mm ({c['rel_error']:.4f} -> {f['rel_error']:.4f})",
+                 rel_error=max(0.0, f["rel_error"] - c["rel_error"]), tolerance=1e-12,
+                 value=f["rel_error"], reference=c["rel_error"]),
+            dict(case="tube_torsion", quantity=f"staircase: J / J_p of the voxelised section "
+                 f"({c['J_sv'] / c['J']:.4f} at {c['h']:.2f} mm -> {f['J_sv'] / f['J']:.4f}), "
+                 "below 1 and rising", rel_error=max(0.0, c["J_sv"] / c["J"] - f["J_sv"] / f["J"],
+                                                    f["J_sv"] / f["J"] - 1.0),
+                 tolerance=1e-12, value=f["J_sv"] / f["J"], reference=1.0)]
+
+
+#: name -> (case function returning Row dicts, parameter overrides of the defaults)
+TUBE_CASES = {
+    "tube_bending": (case_tube_bending, {"size": 2.0, "tolerance": 0.03, "E": 1000.0,
+                                         "load": 10.0}),
+    "tube_torsion": (case_tube_torsion, {"size": 2.0, "tolerance": 0.03, "E": 1000.0,
+                                         "load": 100.0}),
+}
