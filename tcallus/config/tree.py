@@ -237,6 +237,18 @@ class ConfigBase(Section):
                 raise ConfigError(f"{f.name}: expected a {f.metadata['section'].__name__}, "
                                   f"got {type(sec).__name__}")
         solver, mech = getattr(self, "solver", None), getattr(self, "mechanics", None)
+        lo = getattr(self, "loading", None)
+        if lo is not None and getattr(lo, "fixator_axial_stiffness", 0.0) > 0:
+            if lo.load_mode != "rigid":
+                raise ConfigError(f"loading.fixator_axial_stiffness = "
+                                  f"{lo.fixator_axial_stiffness:g} needs loading.load_mode = "
+                                  f"'rigid' (now {lo.load_mode!r}): the fixator acts on the "
+                                  "loaded end's one displacement")
+            if solver is not None and solver.name in MATRIX_FREE_SOLVERS:
+                raise ConfigError(f"loading.fixator_axial_stiffness with solver.name = "
+                                  f"{solver.name!r}: the matrix-free operators do not include "
+                                  "the fixator; use auto, direct, mg-gmres, schur-cg or "
+                                  "taichi-ldlt")
         if (solver is not None and mech is not None and solver.name in MATRIX_FREE_SOLVERS
                 and mech.kinematics != "small"):
             raise ConfigError(f"solver.name = {solver.name!r} takes the small-strain step "

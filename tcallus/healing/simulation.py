@@ -132,9 +132,13 @@ class HealingSimulation:
         #: per-code (E MPa, nu, k mm^4/(N s), porosity) of the configured tissues
         self.table = property_arrays(config.tissues.table(), r.resorbed_tissue)
         L = config.loading
+        #: the fixator on the half model's loaded end (N/mm): pin to pin it spans twice the
+        #: end's displacement, so k_f x IFM = 2 k_f x u_end
+        self.platen_stiffness = 2.0 * float(L.fixator_axial_stiffness)
         bc = BoundaryConditions(fix_ur=gm.axis_nodes, fix_uz=gm.symmetry_nodes,
                                 drained=gm.drained_nodes, load_mode=L.load_mode,
-                                load_nodes=gm.load_nodes, load_faces=gm.load_faces)
+                                load_nodes=gm.load_nodes, load_faces=gm.load_faces,
+                                platen_stiffness=self.platen_stiffness)
         self.times, self.forces = ramp_history(L.peak_force, L.ramp_time, L.ramp_steps)
         self.cells = (make_cell_model if cell_model is None else cell_model)(config, gm)
         # the formulation: small strain (today's linear model) or total-Lagrangian large strain
@@ -296,6 +300,11 @@ class HealingSimulation:
         if state.bridged_day is None and self.bridged(fr):
             state.bridged_day = day
         row["bridged"] = int(state.bridged_day is not None)
+        if self.platen_stiffness > 0:  # the fixator's share of the peak load
+            ld = self.poro.system.dofs.load_dof
+            fixator = self.platen_stiffness * abs(float(res.x[ld]))
+            row["fixator_force_n"] = fixator
+            row["callus_load_share"] = 1.0 - fixator / float(self.config.loading.peak_force)
         for route, ok in measures.bridging_routes(fr, self.regulated, self.region).items():
             row[f"bridged_{route}"] = int(ok)  # this day's state of the route
         fields = {

@@ -117,7 +117,9 @@ class _Scatter:
 
     def build(self, values: np.ndarray) -> sp.csr_matrix:
         data = np.bincount(self.slot, weights=values.ravel()[self.keep], minlength=self.nnz)
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+        # (float64 also when there is no entry: every pressure drained)
+        return sp.csr_matrix((data.astype(np.float64, copy=False), self.indices, self.indptr),
+                             shape=self.shape)
 
     def gather_plan(self) -> "GatherPlan":
         """The :class:`GatherPlan` of :meth:`build` (made once)."""
@@ -178,6 +180,18 @@ SCHUR_MODULI = {"bulk": lambda lam, mu: lam + 2 * mu / 3, "plane": lambda lam, m
                 "aggregate": lambda lam, mu: lam + 2 * mu}
 
 _STRUCTURES = itertools.count(1)
+
+
+def add_platen_spring(K: sp.csr_matrix, load_dof: int, stiffness: float) -> None:
+    """K[load_dof, load_dof] += stiffness (N/mm) in place, on K's pattern (the rigid
+    platen's diagonal entry is in it); nothing when the stiffness is 0."""
+    if stiffness <= 0:
+        return
+    lo, hi = K.indptr[load_dof], K.indptr[load_dof + 1]
+    pos = lo + np.flatnonzero(K.indices[lo:hi] == load_dof)
+    if pos.size != 1:  # pragma: no cover - the platen couples to itself in every element
+        raise RuntimeError("the platen's diagonal entry is not in the stiffness pattern")
+    K.data[pos[0]] += float(stiffness)
 
 
 class PoroSystem:
@@ -255,6 +269,7 @@ class PoroSystem:
                                   self._mat["perm"], self._mat["alpha"], self._mat["storage"],
                                   self.stab_factor, self._Ke, self._Qe, self._He, self._Le, self._Me)
         self.K = self._sK.build(self._Ke.to_numpy())
+        add_platen_spring(self.K, self.dofs.load_dof, self.bc.platen_stiffness)
         self.Q = self._sQ.build(self._Qe.to_numpy())
         self.H = self._sP.build(self._He.to_numpy())
         self.L = self._sP.build(self._Le.to_numpy())
@@ -334,17 +349,27 @@ class PoroSystem:
         device arrays allocated once; the current materials loaded)."""
         from .axisym_operator import AxisymStepOperator
 
+        self._no_spring("the matrix-free operator")
         op = getattr(self, "_operator", None)
         if op is None:
             op = self._operator = AxisymStepOperator(self)
         op.load(self, dt)
         return op
 
+    def _no_spring(self, what: str) -> None:
+        if self.bc.platen_stiffness > 0:
+            from ..linsolve.base import SolverError
+
+            raise SolverError(f"{what} of the step matrix do not include the platen spring "
+                              "(a fixator); use a solver on the assembled matrix (direct, "
+                              "mg-gmres)")
+
     def element_blocks(self, dt: float) -> ElementBlocks:
         """The step matrix of ``dt`` (s) element by element: per active element
         [[K_e, -Q_e], [-Q_e^T, -(dt H_e + L_e + M_e)]] (12 x 12, local unknowns
         u_r, u_z of the four nodes, then their four pressures) and its global
         unknowns (-1 prescribed)."""
+        self._no_spring("the element matrices")
         act = self.grid.active.ravel()
         Ke, Qe = self._Ke.to_numpy()[act], self._Qe.to_numpy()[act]
         Ce = dt * self._He.to_numpy()[act] + self._Le.to_numpy()[act] + self._Me.to_numpy()[act]

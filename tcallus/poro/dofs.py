@@ -10,7 +10,10 @@ and p unless a condition removes it:
 * the load: a total axial force (N) on a set of faces, either ``traction``
   (uniform axial traction over the ``load_faces``, consistent nodal forces) or
   ``rigid`` (a rigid frictionless platen: the u_z of all ``load_nodes`` are one
-  unknown that carries the whole force).
+  unknown that carries the whole force);
+* ``platen_stiffness`` (N/mm, rigid mode only): a linear spring from the platen to
+  ground, in parallel with the model (an external fixator: the force k u_platen it
+  carries does not pass through the callus).
 """
 from __future__ import annotations
 
@@ -35,6 +38,8 @@ class BoundaryConditions:
     load_nodes: np.ndarray | None = None
     load_faces: np.ndarray | None = None
     load_sign: float = -1.0  # -1: compressive load pushing in -z on a top face
+    #: a spring (N/mm) between the rigid platen and ground, in parallel with the model
+    platen_stiffness: float = 0.0
 
     def validate(self, grid: AxisymGrid) -> None:
         shp = (grid.nr + 1, grid.nz + 1)
@@ -44,6 +49,11 @@ class BoundaryConditions:
                 raise ValueError(f"bc.{name}: node mask of shape {shp} required")
         if self.load_mode not in LOAD_MODES:
             raise ValueError(f"bc.load_mode={self.load_mode!r}; allowed: {', '.join(LOAD_MODES)}")
+        if not (np.isfinite(self.platen_stiffness) and self.platen_stiffness >= 0):
+            raise ValueError(f"bc.platen_stiffness={self.platen_stiffness}: must be >= 0 (N/mm)")
+        if self.platen_stiffness > 0 and self.load_mode != "rigid":
+            raise ValueError("bc.platen_stiffness needs load_mode 'rigid' (the spring acts "
+                             "on the platen's one displacement)")
         act = grid.active_nodes()
         if not (self.fix_uz & act).any():
             raise ValueError("bc.fix_uz: no active node has u_z fixed; the axial rigid-body "

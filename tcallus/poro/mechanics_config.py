@@ -29,6 +29,12 @@ class LoadingConfig(Section):
     load_mode: str = param("traction", "How the load is applied to the cortex end: uniform "
                            "axial traction, or a rigid platen (uniform displacement).",
                            choices=("traction", "rigid"))
+    fixator_axial_stiffness: float = param(
+        0.0, "Axial stiffness of an external fixator in parallel with the callus, pin to "
+        "pin across the fracture (0 = none). It carries k_f x IFM of the load, the callus "
+        "the rest (history: fixator_force_n, callus_load_share); the half model (symmetric "
+        "about the fracture plane) holds it as 2 k_f on its loaded end. Needs "
+        "loading.load_mode = 'rigid' (the loaded end moves as one).", "N/mm", min=0.0)
 
 
 @register_section("mechanics")

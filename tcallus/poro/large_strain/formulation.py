@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from ...linsolve.base import SolverError, StepSystem
 from .. import gather_kernels as gk
 from .. import large_strain_kernels as lsk
-from ..assembly import GatherPlan, PoroSystem
+from ..assembly import GatherPlan, PoroSystem, add_platen_spring
 from ..formulation import Formulation, Residual
 from ..hyperelastic import SOLIDS, cauchy
 from .newton_policy import (DAY_REFACTOR_ITERATIONS, NEWTON_METHODS, PRECISIONS, block_weights,
@@ -320,7 +320,9 @@ class LargeStrain(Formulation):
         pq.fix_long(vg, dg)
         pp.fix_long(vh, dc, add=L.data)
         csr = lambda d, sc: sp.csr_matrix((d, sc.indices, sc.indptr), shape=sc.shape)  # noqa: E731
-        return csr(dk, sK), csr(dq, sQ), csr(dc, sP), csr(dg, sQ)
+        K = csr(dk, sK)
+        add_platen_spring(K, s.dofs.load_dof, s.bc.platen_stiffness)
+        return K, csr(dq, sQ), csr(dc, sP), csr(dg, sQ)
 
     def residual(self, x):
         c = self._cached
@@ -334,6 +336,10 @@ class LargeStrain(Formulation):
         n_u = self.n_u
         L = self.system.L
         fs, fp, mj, md = self._gather_residual()
+        ks = self.system.bc.platen_stiffness
+        if ks > 0:  # the fixator spring's force on the platen (linear, in parallel)
+            ld = self.system.dofs.load_dof
+            fs[ld] += ks * x[ld]
         Lp = L @ x[n_u:]
         version = self.system.version
         if self._Lpn is None or self._Lpn[0] != version:
