@@ -186,10 +186,16 @@ class HealingSimulation:
                            for k, v in form.memory_arrays(self._ramp_keys()).items()})
         return HealingState(day=-1, arrays=arrays, history=hist)
 
-    def _ramp_keys(self) -> list[tuple[float, float]]:
-        """(force N, dt s) of each ramp step, as the ramp driver steps them."""
+    def _day_forces(self, day: int) -> np.ndarray:
+        """The ramp's forces (N) of ``day``: the load programme's factor of the day x the
+        ramp to loading.peak_force."""
+        factor = self.config.loading.load_factor(day)
+        return self.forces if factor == 1.0 else self.forces * factor
+
+    def _ramp_keys(self, day: int = 0) -> list[tuple[float, float]]:
+        """(force N, dt s) of each ramp step of ``day``, as the ramp driver steps them."""
         t_old, keys = 0.0, []
-        for t, F in zip(self.times, self.forces):
+        for t, F in zip(self.times, self._day_forces(day)):
             keys.append((float(F), float(t - t_old)))
             t_old = t
         return keys
@@ -240,14 +246,15 @@ class HealingSimulation:
         Large strain's predictor starts from the state's memory (exact on a resume)."""
         memory = self._memory(state)
         if memory is not None:
-            self.poro.formulation.load_memory(self._ramp_keys(), memory)
+            # the memory was saved with the day before's steps (their forces key it)
+            self.poro.formulation.load_memory(self._ramp_keys(day - 1), memory)
         self.poro.set_materials(mats)
         try:
-            res = self.poro.run(self.times, self.forces)
+            res = self.poro.run(self.times, self._day_forces(day))
         except SolverError as exc:
             raise SimulationError(f"day {day}: poroelastic solve failed: {exc}") from exc
         if memory is not None:
-            self.poro.formulation.save_memory(self._ramp_keys(), memory)
+            self.poro.formulation.save_memory(self._ramp_keys(day), memory)
         return res
 
     def _stimuli(self, day: int, x: np.ndarray) -> Stimuli:
@@ -304,7 +311,9 @@ class HealingSimulation:
             ld = self.poro.system.dofs.load_dof
             fixator = self.platen_stiffness * abs(float(res.x[ld]))
             row["fixator_force_n"] = fixator
-            row["callus_load_share"] = 1.0 - fixator / float(self.config.loading.peak_force)
+            row["callus_load_share"] = 1.0 - fixator / float(self._day_forces(day)[-1])
+        if self.config.loading.schedule_days:  # the load programme's force of the day
+            row["peak_force_n"] = float(self._day_forces(day)[-1])
         for route, ok in measures.bridging_routes(fr, self.regulated, self.region).items():
             row[f"bridged_{route}"] = int(ok)  # this day's state of the route
         fields = {

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from tcallus.config.registry import register_section
-from tcallus.config.schema import Section, param
+from tcallus.config.schema import ConfigError, Section, param
 
 __all__ = ["LoadingConfig", "MechanicsConfig"]
 
@@ -29,12 +31,39 @@ class LoadingConfig(Section):
     load_mode: str = param("traction", "How the load is applied to the cortex end: uniform "
                            "axial traction, or a rigid platen (uniform displacement).",
                            choices=("traction", "rigid"))
+    schedule_days: tuple[int, ...] = param(
+        (), "Days of a load programme (empty = the paper's constant load): the peak force "
+        "of day d is loading.peak_force x the factor of loading.schedule_factors, linear "
+        "between the listed days and the last factor after the last day; the first listed "
+        "day must be 0.", "days", min=0, kind="list[int]")
+    schedule_factors: tuple[float, ...] = param(
+        (), "The load programme's factors on loading.schedule_days (one per day listed; "
+        "e.g. partial weight bearing rising to full: days [0, 14, 42], factors [0.2, 0.5, "
+        "1]).", "dimensionless", min=0.0, min_exclusive=True, kind="list[float]",
+        unique=False)
     fixator_axial_stiffness: float = param(
         0.0, "Axial stiffness of an external fixator in parallel with the callus, pin to "
         "pin across the fracture (0 = none). It carries k_f x IFM of the load, the callus "
         "the rest (history: fixator_force_n, callus_load_share); the half model (symmetric "
         "about the fracture plane) holds it as 2 k_f on its loaded end. Needs "
         "loading.load_mode = 'rigid' (the loaded end moves as one).", "N/mm", min=0.0)
+
+    def _cross_check(self):
+        d, f = self.schedule_days, self.schedule_factors
+        if len(d) != len(f):
+            raise ConfigError(f"loading.schedule_days has {len(d)} days and "
+                              f"loading.schedule_factors {len(f)} factors: one factor per day")
+        if d and d[0] != 0:
+            raise ConfigError(f"loading.schedule_days = {list(d)}: the programme must start "
+                              "on day 0 (day 0 is missing)")
+        if any(b <= a for a, b in zip(d, d[1:])):
+            raise ConfigError(f"loading.schedule_days = {list(d)}: the days must increase")
+
+    def load_factor(self, day: int) -> float:
+        """The day's peak force as a fraction of ``peak_force`` (1 without a programme)."""
+        if not self.schedule_days:
+            return 1.0
+        return float(np.interp(day, self.schedule_days, self.schedule_factors))
 
 
 @register_section("mechanics")
