@@ -85,6 +85,21 @@ def test_sigkill_then_resume_in_large_strain(tmp_path):
     _kill_resume_compare(ref, tmp_path, args, days)
 
 
+@pytest.mark.slow
+def test_sigkill_then_resume_with_a_load_programme_in_large_strain(tmp_path):
+    """A load programme changes the steps' forces day by day (they key the predictor's
+    memory) and stays constant from day 6: the resumed run is the uninterrupted one."""
+    days = 9
+    args = [a if a != "30" else str(days) for a in ARGS] + [
+        "--set", "mechanics.kinematics=large", "--set", "loading.schedule_days=[0, 4, 6]",
+        "--set", "loading.schedule_factors=[0.5, 0.8, 1.0]"]
+    ref = tmp_path / "ref"
+    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    _kill_resume_compare(ref, tmp_path, args, days)
+
+
 def _kill_resume_compare(reference, tmp_path, args, days):
     """Kill -9 a run after day 2, resume it, compare with the uninterrupted ``reference``."""
     out = tmp_path / "run"
