@@ -43,26 +43,26 @@ def _sy(a):
 
 
 @ti.func
-def _element(e, r_nodes: ti.template(), z_nodes: ti.template(), node_dof: ti.template(),
-             lam_e: ti.template(), mu_e: ti.template(), perm: ti.template(),
-             alpha: ti.template(), storage: ti.template(), stab: ti.f64, dt: ti.f64,
-             x: ti.template(), y: ti.template(), mode: ti.template()):
-    nz = z_nodes.shape[0] - 1
+def _element(e, F: ti.template(), I: ti.template(), nr1: ti.i32, nz1: ti.i32, ne: ti.i32,
+             nd0: ti.i32, stab: ti.f64, dt: ti.f64, x: ti.template(), y: ti.template(),
+             mode: ti.template()):
+    nz = nz1 - 1
     n = y.shape[0] - 1
     i = e // nz
     j = e % nz
-    r0 = r_nodes[i]
-    hr = r_nodes[i + 1] - r0
-    z0 = z_nodes[j]
-    hz = z_nodes[j + 1] - z0
-    lam = lam_e[e]
-    mu = mu_e[e]
+    r0 = F[i]
+    hr = F[i + 1] - r0
+    z0 = F[nr1 + j]
+    hz = F[nr1 + j + 1] - z0
+    o = nr1 + nz1 + e  # the materials: lam, mu, perm, alpha, storage, ne apart
+    lam = F[o]
+    mu = F[o + ne]
     Ha = lam + 2.0 * mu
     br = stab * hr * hr / Ha
     bz = stab * hz * hz / Ha
-    al = alpha[e]
-    k = perm[e] * dt
-    s_ = storage[e]
+    al = F[o + 3 * ne]
+    k = F[o + 2 * ne] * dt
+    s_ = F[o + 4 * ne]
     m = nz + 1
     d = ti.Vector([0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], dt=ti.i32)
     v = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=ti.f64)
@@ -71,8 +71,8 @@ def _element(e, r_nodes: ti.template(), z_nodes: ti.template(), node_dof: ti.tem
         ja = j + (1 if a >= 2 else 0)
         nd = ia * m + ja
         for c in ti.static(range(3)):
-            d[3 * a + c] = node_dof[3 * nd + c]
-            v[3 * a + c] = x[node_dof[3 * nd + c]]
+            d[3 * a + c] = I[nd0 + 3 * nd + c]
+            v[3 * a + c] = x[I[nd0 + 3 * nd + c]]
     f = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=ti.f64)
     g = 1.0 / ti.sqrt(3.0)
     for q in range(4):
@@ -131,22 +131,23 @@ def _element(e, r_nodes: ti.template(), z_nodes: ti.template(), node_dof: ti.tem
 
 
 @ti.kernel
-def apply_step(r_nodes: ARR, z_nodes: ARR, elements: ARR, colour_ptr: ARR, node_dof: ARR,
-               lam: ARR, mu: ARR, perm: ARR, alpha: ARR, storage: ARR, stab: ti.f64,
-               dt: ti.f64, x: ARR, y: ARR, serial: ti.template(), mode: ti.template()):
+def apply_step(F: ARR, I: ARR, nr1: ti.i32, nz1: ti.i32, ne: ti.i32, na: ti.i32,
+               stab: ti.f64, dt: ti.f64, x: ARR, y: ARR, serial: ti.template(),
+               mode: ti.template()):
     """y = A x (the step matrix of ``dt``; module docstring), or one block of it
     (``mode``: :data:`FULL`, :data:`U_BLOCK` K u into the u rows, :data:`P_BLOCK` -C p
     into the p rows, :data:`COUPLING` -Q p into the u rows; the other rows 0).
-    ``elements``: the active elements sorted by colour, colour c at
-    ``colour_ptr[c] : colour_ptr[c + 1]``."""
+    Packed arguments (a launch costs ~25 us per array argument): ``F`` (f64) the node
+    coordinates r (nr1) and z (nz1), then per grid element (ne each) lam, mu, perm,
+    alpha, storage; ``I`` (i32) the na active elements sorted by colour, the 5 colour
+    offsets, the node-to-unknown map (3 per node)."""
     ti.loop_config(serialize=serial)
     for i in range(y.shape[0]):
         y[i] = 0.0
     for c in ti.static(range(4)):
         ti.loop_config(serialize=serial)
-        for kk in range(colour_ptr[c], colour_ptr[c + 1]):
-            _element(elements[kk], r_nodes, z_nodes, node_dof, lam, mu, perm, alpha, storage,
-                     stab, dt, x, y, mode)
+        for kk in range(I[na + c], I[na + c + 1]):
+            _element(I[kk], F, I, nr1, nz1, ne, na + 5, stab, dt, x, y, mode)
 
 
 class AxisymStepOperator:
@@ -171,18 +172,13 @@ class AxisymStepOperator:
         order = np.argsort(colour, kind="stable")
         ptr = np.concatenate([[0], np.cumsum(np.bincount(colour, minlength=4))])
         f64, i32 = ti.f64, ti.i32
-        self._r = ti.ndarray(f64, g.r_nodes.size)
-        self._z = ti.ndarray(f64, g.z_nodes.size)
-        self._r.from_numpy(g.r_nodes)
-        self._z.from_numpy(g.z_nodes)
-        self._elements = ti.ndarray(i32, max(e.size, 1))
-        self._elements.from_numpy(np.resize(e[order].astype(np.int32), max(e.size, 1)))
-        self._ptr = ti.ndarray(i32, 5)
-        self._ptr.from_numpy(ptr.astype(np.int32))
-        self._node_dof = ti.ndarray(i32, node_dof.size)
-        self._node_dof.from_numpy(node_dof)
-        self._mat = {k: ti.ndarray(f64, g.n_elements)
-                     for k in ("lam", "mu", "perm", "alpha", "storage")}
+        self._nr1, self._nz1, self._ne = g.r_nodes.size, g.z_nodes.size, g.n_elements
+        self._na = int(e.size)
+        ints = np.concatenate([e[order], ptr, node_dof]).astype(np.int32)
+        self._I = ti.ndarray(i32, ints.size)
+        self._I.from_numpy(ints)
+        self._F_host = np.concatenate([g.r_nodes, g.z_nodes, np.zeros(5 * g.n_elements)])
+        self._F = ti.ndarray(f64, self._F_host.size)
         self.stab = float(system.stab_factor)
         self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
         self.x = ti.ndarray(f64, self.n + 1)
@@ -190,22 +186,25 @@ class AxisymStepOperator:
         self._xe = np.zeros(self.n + 1)  # host vector, its last entry 0
         self._host = current_arch() in (None, "cpu")
         self.dt = 0.0
+        self._version = None
         self.load(system)
 
     def load(self, system, dt=None) -> None:
         """The current materials of ``system`` (and ``dt``, s, if given)."""
-        for k, arr in system._mat.items():
-            self._mat[k].copy_from(arr)
+        if self._version != system.version:
+            o = self._nr1 + self._nz1
+            for i, k in enumerate(("lam", "mu", "perm", "alpha", "storage")):
+                self._F_host[o + i * self._ne:o + (i + 1) * self._ne] = system._mat[k].to_numpy()
+            self._F.from_numpy(self._F_host)
+            self._version = system.version
         if dt is not None:
             self.dt = float(dt)
 
     def apply_device(self, x, y, block: str = "full") -> None:
         """y = A x on device vectors of n + 1 entries (``block``: "full", or "u" K u,
         "p" -C p, "coupling" -Q p, the other rows 0)."""
-        m = self._mat
-        apply_step(self._r, self._z, self._elements, self._ptr, self._node_dof, m["lam"],
-                   m["mu"], m["perm"], m["alpha"], m["storage"], self.stab, self.dt, x, y,
-                   self.serial, MODES[block])
+        apply_step(self._F, self._I, self._nr1, self._nz1, self._ne, self._na, self.stab,
+                   self.dt, x, y, self.serial, MODES[block])
 
     def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
         """A x, or the block ``block`` of it (:meth:`apply_device`; numpy in and out: on
