@@ -133,24 +133,28 @@ def test_jacobi_minres_limits_and_bad_systems(callus):
 
 
 # -- the on-the-fly step operator and mf-mg ----------------------------------------------------
-def test_on_the_fly_operator_equals_the_assembled_blocks(callus):
-    from tcallus.poro.axisym_operator import AxisymStepOperator
-
-    *_, system, _, _ = callus
-    st = system.step_system(DT)  # (another test may have replaced the materials since)
+def check_blocks(op, st, x, tol):
+    """The operator's full product and its three blocks against the assembled ones."""
     n_u, n = st.n_u, st.n
-    x = np.random.default_rng(5).standard_normal(n)
     xu, xp = np.where(np.arange(n) < n_u, x, 0.0), np.where(np.arange(n) >= n_u, x, 0.0)
-    A = st.matrix()
-    op = st.step_operator()
     z = np.zeros
-    refs = {"full": (x, A @ x),
+    refs = {"full": (x, st.matrix() @ x),
             "u": (xu, np.concatenate([st.K @ x[:n_u], z(n - n_u)])),
             "p": (xp, np.concatenate([z(n_u), -(st.C @ x[n_u:])])),
             "coupling": (xp, np.concatenate([-(st.Q @ x[n_u:]), z(n - n_u)]))}
     for block, (inp, ref) in refs.items():
         y = op.matvec(inp, block)
-        assert np.abs(y - ref).max() <= 1e-13 * np.abs(ref).max(), block
+        assert np.abs(y - ref).max() <= tol * np.abs(ref).max(), block
+
+
+def test_on_the_fly_operator_equals_the_assembled_blocks(callus):
+    from tcallus.poro.axisym_operator import AxisymStepOperator
+
+    *_, system, _, _ = callus
+    st = system.step_system(DT)  # (another test may have replaced the materials since)
+    x = np.random.default_rng(5).standard_normal(st.n)
+    op = st.step_operator()
+    check_blocks(op, st, x, 1e-13)
     # the four colours make the parallel scatter add in the serial order: bitwise equal
     par = AxisymStepOperator(system, serial=False)
     par.load(system, DT)
@@ -203,19 +207,9 @@ def test_hex_on_the_fly_operator_equals_the_assembled_blocks():
     model = StructuredPoroModel(m3.grid, bc, E=rng.uniform(1, 1e3, ne), nu=0.3,
                                 perm=rng.uniform(1e-3, 1e-1, ne), storage=1e-3)
     st = model.step_system(0.05)
-    n_u, n = st.n_u, st.n
-    x = rng.standard_normal(n)
-    xu, xp = np.where(np.arange(n) < n_u, x, 0.0), np.where(np.arange(n) >= n_u, x, 0.0)
-    A = st.matrix()
+    x = rng.standard_normal(st.n)
     op = st.step_operator()
-    z = np.zeros
-    refs = {"full": (x, A @ x),
-            "u": (xu, np.concatenate([st.K @ x[:n_u], z(n - n_u)])),
-            "p": (xp, np.concatenate([z(n_u), -(st.C @ x[n_u:])])),
-            "coupling": (xp, np.concatenate([-(st.Q @ x[n_u:]), z(n - n_u)]))}
-    for block, (inp, ref) in refs.items():
-        y = op.matvec(inp, block)
-        assert np.abs(y - ref).max() <= 1e-12 * np.abs(ref).max(), block
+    check_blocks(op, st, x, 1e-12)
     par = HexStepOperator(model, serial=False)
     par.load(model, 0.05)
     y = par.matvec(x)

@@ -25,6 +25,8 @@ import math
 import numpy as np
 import taichi as ti
 
+from .operator_base import OnTheFlyOperator
+
 ARR = ti.types.ndarray()
 TWO_PI = 2.0 * math.pi
 #: the products of :func:`apply_step`: the whole A, or one of its blocks
@@ -40,6 +42,15 @@ def _sx(a):
 @ti.func
 def _sy(a):
     return ti.select(a >= 2, 1.0, -1.0)
+
+
+@ti.func
+def _shape(a: ti.template(), xi, eta, hr, hz):
+    """N_a, dN_a/dr, dN_a/dz of local node ``a`` (static) at (xi, eta) of an hr x hz element."""
+    xa = 1.0 if a == 1 or a == 2 else -1.0
+    ya = 1.0 if a >= 2 else -1.0
+    return (0.25 * (1.0 + xa * xi) * (1.0 + ya * eta), 0.5 * xa * (1.0 + ya * eta) / hr,
+            0.5 * ya * (1.0 + xa * xi) / hz)
 
 
 @ti.func
@@ -88,11 +99,7 @@ def _element(e, F: ti.template(), I: ti.template(), nr1: ti.i32, nz1: ti.i32, ne
         dpr = 0.0
         dpz = 0.0
         for a in ti.static(range(4)):
-            xa = 1.0 if a == 1 or a == 2 else -1.0
-            ya = 1.0 if a >= 2 else -1.0
-            Na = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
-            dra = 0.5 * xa * (1.0 + ya * eta) / hr
-            dza = 0.5 * ya * (1.0 + xa * xi) / hz
+            Na, dra, dza = _shape(a, xi, eta, hr, hz)
             if ti.static(mode != P_BLOCK and mode != COUPLING):
                 err += dra * v[3 * a]
                 ett += Na / r * v[3 * a]
@@ -109,11 +116,7 @@ def _element(e, F: ti.template(), I: ti.template(), nr1: ti.i32, nz1: ti.i32, ne
         tau = mu * gam
         div = err + ezz + ett
         for a in ti.static(range(4)):
-            xa = 1.0 if a == 1 or a == 2 else -1.0
-            ya = 1.0 if a >= 2 else -1.0
-            Na = 0.25 * (1.0 + xa * xi) * (1.0 + ya * eta)
-            dra = 0.5 * xa * (1.0 + ya * eta) / hr
-            dza = 0.5 * ya * (1.0 + xa * xi) / hz
+            Na, dra, dza = _shape(a, xi, eta, hr, hz)
             Nra = Na / r
             if ti.static(mode == FULL or mode == U_BLOCK):
                 f[3 * a] += w * (dra * srr + Nra * stt + dza * tau)
@@ -150,7 +153,7 @@ def apply_step(F: ARR, I: ARR, nr1: ti.i32, nz1: ti.i32, ne: ti.i32, na: ti.i32,
             _element(I[kk], F, I, nr1, nz1, ne, na + 5, stab, dt, x, y, mode)
 
 
-class AxisymStepOperator:
+class AxisymStepOperator(OnTheFlyOperator):
     """The step matrix of a :class:`~tcallus.poro.assembly.PoroSystem` applied on the
     fly (:func:`apply_step`), in Taichi ndarrays: the geometry, the node-to-unknown map
     and the colour lists once per system; the materials per :meth:`load`."""
@@ -205,18 +208,3 @@ class AxisymStepOperator:
         "p" -C p, "coupling" -Q p, the other rows 0)."""
         apply_step(self._F, self._I, self._nr1, self._nz1, self._ne, self._na, self.stab,
                    self.dt, x, y, self.serial, MODES[block])
-
-    def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
-        """A x, or the block ``block`` of it (:meth:`apply_device`; numpy in and out: on
-        the CPU the kernel reads and writes the numpy arrays in place, elsewhere they are
-        copied to the device and back)."""
-        xe = self._xe
-        xe[:-1] = x
-        ye = np.empty(self.n + 1)
-        if self.serial or self._host:
-            self.apply_device(xe, ye, block)
-        else:
-            self.x.from_numpy(xe)
-            self.apply_device(self.x, self.y, block)
-            ye = self.y.to_numpy()
-        return ye[:self.n]

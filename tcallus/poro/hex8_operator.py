@@ -17,6 +17,7 @@ import taichi as ti
 
 from .axisym_operator import COUPLING, FULL, MODES, P_BLOCK, U_BLOCK
 from .hex8 import _shape
+from .operator_base import OnTheFlyOperator
 
 ARR = ti.types.ndarray()
 
@@ -137,7 +138,7 @@ def apply_step(xn: ARR, yn: ARR, zn: ARR, elements: ARR, colour_ptr: ARR, node_d
                      dt, x, y, mode)
 
 
-class HexStepOperator:
+class HexStepOperator(OnTheFlyOperator):
     """The step matrix of a :class:`~tcallus.poro.structured_model.StructuredPoroModel`
     applied on the fly (:func:`apply_step`); the same interface as
     :class:`~tcallus.poro.axisym_operator.AxisymStepOperator`."""
@@ -195,15 +196,3 @@ class HexStepOperator:
         apply_step(*self._axes, self._elements, self._ptr, self._node_dof, m["lam"], m["mu"],
                    m["perm"], m["alpha"], m["storage"], self.stab, self.dt, x, y,
                    self.serial, MODES[block])
-
-    def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
-        xe = self._xe
-        xe[:-1] = x
-        ye = np.empty(self.n + 1)
-        if self.serial or self._host:
-            self.apply_device(xe, ye, block)
-        else:
-            self.x.from_numpy(xe)
-            self.apply_device(self.x, self.y, block)
-            ye = self.y.to_numpy()
-        return ye[:self.n]

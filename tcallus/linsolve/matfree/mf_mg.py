@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..base import LinearSolver, SolverError
-from ..krylov import gmres
+from ..krylov import gmres, projection
 from ..multigrid.hierarchy import Hierarchy, p_node_maps, prolongations_nd, u_node_maps
 
 log = logging.getLogger(__name__)
@@ -109,23 +109,8 @@ class MatrixFreeMG(LinearSolver):
         solutions, Fischer 1998; the matrix is fixed over the day)."""
         if self.history == 0:
             return
-        w = self._apply(x)
-        y = x.copy()
-        nw0 = np.linalg.norm(w)
-        if nw0 == 0:
-            return
-        for _ in range(2):
-            if self._W.shape[0]:
-                h = self._W @ w
-                w -= h @ self._W
-                y -= h @ self._Y
-        nw = np.linalg.norm(w)
-        if nw <= 1e-10 * nw0:
-            return
-        if self._W.shape[0] >= self.history:  # drop the oldest
-            self._W, self._Y = self._W[1:], self._Y[1:]
-        self._W = np.vstack([self._W, w / nw])
-        self._Y = np.vstack([self._Y, y / nw])
+        self._W, self._Y = projection.remember(self._W, self._Y, x, self._apply(x),
+                                               self.history)
 
     def _hierarchy(self, A, Ps, cycle, fine) -> Hierarchy:
         h = Hierarchy(A, Ps, cycle, self.ratio)

@@ -77,6 +77,7 @@ import scipy.sparse as sp
 import taichi as ti
 
 from .. import krylov
+from ..krylov import projection
 from ..base import LinearSolver, SolverError
 from . import kernels as kern
 from .hierarchy import Hierarchy, p_node_maps, prolongations, u_node_maps
@@ -419,23 +420,8 @@ class MultigridGMRES(LinearSolver):
         """Add a solution to the projection history (A Y = W, W orthonormal)."""
         if self.warm_start != "project" or self.history == 0:
             return
-        w = self.matvec(x)
-        y = x.copy()
-        nw0 = np.linalg.norm(w)
-        if nw0 == 0:
-            return
-        for _ in range(2):
-            if self._Wp.shape[0]:
-                h = self._Wp @ w
-                w -= h @ self._Wp
-                y -= h @ self._Y
-        nw = np.linalg.norm(w)
-        if nw <= 1e-10 * nw0:
-            return
-        if self._Wp.shape[0] >= self.history:  # drop the oldest
-            self._Wp, self._Y = self._Wp[1:], self._Y[1:]
-        self._Wp = np.vstack([self._Wp, w / nw])
-        self._Y = np.vstack([self._Y, y / nw])
+        self._Wp, self._Y = projection.remember(self._Wp, self._Y, x, self.matvec(x),
+                                                self.history)
 
     def _scales(self, xrow: int, brow: int) -> tuple[float, float, float, float]:
         """(|r_u|, |r_p|, s_u, s_p) for x = V[xrow], b = V[brow] (see mg_kernels._scales)."""
