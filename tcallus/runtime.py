@@ -37,6 +37,28 @@ from .config.schema import Section, param
 log = logging.getLogger(__name__)
 
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "opengl", "gpu")
+#: the GPU backends ``gpu`` tries, in this order (Taichi's own ``ti.gpu`` order)
+GPU_ARCHS = ("cuda", "vulkan", "metal", "opengl")
+
+
+def probe(arch: str, timeout: float = 120.0) -> bool:
+    """Whether Taichi starts on the GPU backend ``arch`` here, tried in a subprocess: a
+    missing driver can crash the process that tries it (Taichi's OpenGL backend
+    segfaults on a machine without a display), so the run's own process never does."""
+    import subprocess
+    import sys
+
+    code = ("import taichi as ti\n"
+            f"ti.init(arch=ti.{arch}, log_level=ti.ERROR)\n"
+            "from taichi.lang import impl\n"
+            "print('ARCH', str(impl.current_cfg().arch).rsplit('.', 1)[-1])\n")
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=timeout)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    got = [ln.split()[1] for ln in r.stdout.splitlines() if ln.startswith("ARCH ")]
+    return r.returncode == 0 and got == [arch]
 _state: dict = {"arch": None, "threads": None, "actual": None}
 #: the command line's --processes / --no-background-writer (None: not given)
 _overrides: dict = {"processes": None, "background": None, "share": None}
@@ -55,7 +77,9 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
 
     Parameters
     ----------
-    arch : one of ``cpu, cuda, vulkan, metal, opengl, gpu``.
+    arch : one of ``cpu, cuda, vulkan, metal, opengl, gpu``. A named GPU backend that
+        is not present raises :class:`~tcallus.errors.InputError` before anything runs;
+        ``gpu`` takes the best one present and falls back to the CPU with one warning.
     threads : CPU worker threads (default: all cores).
 
     Calling again with the same settings is a no-op; with different settings
@@ -64,16 +88,28 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     """
     import taichi as ti
 
+    from .errors import InputError
+
     if arch not in ARCHS:
-        raise ValueError(f"arch={arch!r} is not supported; allowed: {', '.join(ARCHS)}")
+        raise InputError(f"--arch {arch}: not a Taichi backend tcallus runs on; allowed: "
+                         f"{', '.join(ARCHS)}")
     if threads is not None and threads < 1:
         raise ValueError(f"threads={threads} must be >= 1")
     if _state["arch"] == arch and _state["threads"] == threads:
         return arch
+    # a GPU backend is tried in a subprocess first (an absent driver may crash the
+    # process); a named one that is not here is refused before anything runs
+    target = arch
+    if arch == "gpu":
+        target = next((a for a in GPU_ARCHS if probe(a)), "cpu")
+    elif arch != "cpu" and not probe(arch):
+        raise InputError(f"--arch {arch}: no {arch} device or driver on this machine; allowed "
+                         "here: cpu, or gpu (the best GPU backend present, else the CPU with "
+                         "one warning)")
     if _state["arch"] is not None:
         ti.reset()
     kwargs = dict(
-        arch=getattr(ti, arch),
+        arch=getattr(ti, target),
         default_fp=ti.f64,
         default_ip=ti.i32,
         offline_cache=True,
@@ -83,15 +119,15 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     )
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    if arch != "cpu":
+    if target != "cpu":
         kwargs["log_level"] = ti.ERROR  # Taichi's own fallback warning: ours below is one line
     with contextlib.redirect_stdout(io.StringIO()) as banner:  # "[Taichi] Starting on arch=..."
         ti.init(**kwargs)
     log.debug(banner.getvalue().strip())
     actual = _arch_in_use()
     _state.update(arch=arch, threads=threads, actual=actual)
-    if arch not in ("cpu", "gpu") and actual != arch or arch == "gpu" and actual == "cpu":
-        log.warning("--arch %s: no such device or driver here; Taichi runs on the CPU", arch)
+    if arch == "gpu" and actual == "cpu":
+        log.warning("--arch gpu: no GPU device or driver here; Taichi runs on the CPU")
     log.info("taichi initialised: arch=%s (asked for %s) threads=%s", actual, arch, threads)
     return actual
 

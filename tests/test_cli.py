@@ -77,17 +77,28 @@ def test_run_and_plot(tmp_path):
 
 def test_absent_gpu_is_one_warning_and_the_arch_used_is_recorded(tmp_path):
     out = tmp_path / "g"
-    r = tcallus("run", "--arch", "cuda", "--days", "1", "--out", str(out), "--origin", "soft_tissue",
+    r = tcallus("run", "--arch", "gpu", "--days", "1", "--out", str(out), "--origin", "soft_tissue",
                 "--set", "model.element_size=1.0", "--set", "output.vtk=false",
                 "--set", "output.figures=false", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
-    assert s["arch_requested"] == "cuda"
+    assert s["arch_requested"] == "gpu"
     log = (out / "tcallus.log").read_text()
-    assert f"taichi initialised: arch={s['arch']} (asked for cuda)" in log
-    if s["arch"] == "cpu":  # no CUDA on this machine: one line says so, nothing else
+    assert f"taichi initialised: arch={s['arch']} (asked for gpu)" in log
+    if s["arch"] == "cpu":  # no GPU on this machine: one line says so, nothing else
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-        assert len(lines) == 1 and "--arch cuda" in lines[0] and "CPU" in lines[0], r.stderr
+        assert len(lines) == 1 and "--arch gpu" in lines[0] and "CPU" in lines[0], r.stderr
+
+
+def test_a_named_backend_that_is_absent_or_unknown_is_refused_in_one_line(tmp_path):
+    for arch, words in (("tpu", "not a Taichi backend"), ("cuda", "no cuda device")):
+        out = tmp_path / arch
+        r = tcallus("run", "--arch", arch, "--days", "1", "--out", str(out), "--quiet")
+        if arch == "cuda" and r.returncode == 0:  # pragma: no cover - a machine with CUDA
+            continue
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and words in lines[0], r.stderr
+        assert "allowed" in lines[0] and not (out / "history.csv").exists()
 
 
 def test_run_full_output_sets_output_full(monkeypatch, tmp_path):
