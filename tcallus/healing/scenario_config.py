@@ -28,6 +28,12 @@ class ModelConfig(Section):
         choices=ALLOWED_ORIGINS)
     max_days: int = param(120, "Number of healing days to simulate; one iteration is one day.",
                           "days", min=1)
+    mechanics_every: int = param(1, "The poroelastic analysis runs on the days that are "
+                                 "multiples of this (1 = every day, the paper); on the days "
+                                 "between, the regulation reads the stimuli of the last "
+                                 "analysis while the cells spread and the tissues change "
+                                 "daily (the 3D codes of the field solve every 3 days).",
+                                 "days", min=1, max=60)
     level: int = param(0, "Refinement level: the near-field element size is "
                        "element_size / 2**level (each level ~4x the elements).",
                        "dimensionless", min=0, max=5)

@@ -41,13 +41,14 @@ from ..linsolve.base import SolverError
 from ..linsolve.registry import solver_from_config
 from ..poro.assembly import ElementMaterials
 from ..poro.dofs import BoundaryConditions
-from ..poro.ramp import PoroelasticModel, ramp_history
+from ..poro.ramp import PoroelasticModel, RampResult, ramp_history
 from . import geometry as geo
 from . import measures
 from .cells import CellModel, make_cell_model
 from .history_row import history_row, region_fractions
 from .materials import REGULATED_REGIONS, TissueHistory, element_materials
 from .regulation import RegulationRule, rule_from_config
+from .stimuli import UNITS as STIMULUS_UNITS
 from .stimuli import Stimuli, check_provided, mechanical_stimuli, rule_velocity
 from .tissues import TissueCode, property_arrays
 
@@ -57,6 +58,8 @@ log = logging.getLogger(__name__)
 HISTORY_PREFIX = "history."
 #: prefix of the formulation's day-to-day memory (large strain's Newton predictor)
 MEMORY_PREFIX = "mechanics.memory."
+#: prefix of the stimuli and solution held between analyses (model.mechanics_every > 1)
+HELD_PREFIX = "mechanics.held."
 #: names the checkpoint uses for the scalar bookkeeping (no state array may take them)
 RESERVED_NAMES = ("format_version", "config_hash", "day", "ifs_log", "fraction_log",
                   "bridged_day")
@@ -155,6 +158,9 @@ class HealingSimulation:
             self.poro.formulation.element_label = (
                 lambda e: geo.REGION_NAMES.get(int(regions[e]), "?").replace("_", " "))
         self.volumes = self.grid.element_volumes()
+        #: the poroelastic analysis every this many days (model.mechanics_every)
+        self.mechanics_every = int(m.mechanics_every)
+        self._names: list[str] | None = None
 
     def parameters_used(self) -> dict:
         """The model parameters this run uses, derived values included (for summary.json):
@@ -175,7 +181,7 @@ class HealingSimulation:
             raise SimulationError(f"cell model {name!r}: initial arrays {', '.join(arrays)} are "
                                   f"not its state_names {', '.join(self.cells.state_names)}")
         clash = [k for k in arrays if k in RESERVED_NAMES
-                 or k.startswith((HISTORY_PREFIX, MEMORY_PREFIX))]
+                 or k.startswith((HISTORY_PREFIX, MEMORY_PREFIX, HELD_PREFIX))]
         if clash:
             raise SimulationError(f"cell model {name!r}: state array names {', '.join(clash)} "
                                   f"are reserved (and the prefixes {HISTORY_PREFIX!r}, {MEMORY_PREFIX!r})")
@@ -184,7 +190,28 @@ class HealingSimulation:
         if hasattr(form, "memory_arrays"):  # large strain: the day-to-day Newton predictor
             arrays.update({MEMORY_PREFIX + k: v
                            for k, v in form.memory_arrays(self._ramp_keys()).items()})
+        if getattr(self, "mechanics_every", 1) > 1 and form is not None:
+            # what the days between analyses read (checkpointed with the state)
+            arrays[HELD_PREFIX + "x"] = np.zeros(self.poro.system.n)
+            arrays.update({HELD_PREFIX + k: np.zeros(self.region.shape)
+                           for k in self._stimulus_names()})
         return HealingState(day=-1, arrays=arrays, history=hist)
+
+    def _stimulus_names(self) -> list[str]:
+        """The names of the formulation's stimuli (of a zero solution: a kernel call)."""
+        if self._names is None:
+            z = np.zeros(self.poro.system.n)
+            self._names = sorted(mechanical_stimuli(self.poro.stimuli(z), self.region.shape,
+                                                    self.velocity))
+        return self._names
+
+    def is_mechanics_day(self, day: int) -> bool:
+        """Whether the poroelastic analysis runs on ``day`` (model.mechanics_every)."""
+        return day % self.mechanics_every == 0
+
+    def _last_mechanics_day(self, day: int) -> int:
+        """The last analysis day before ``day`` (its steps keyed the predictor's memory)."""
+        return max((day - 1) // self.mechanics_every * self.mechanics_every, 0)
 
     def _day_forces(self, day: int) -> np.ndarray:
         """The ramp's forces (N) of ``day``: the load programme's factor of the day x the
@@ -214,9 +241,20 @@ class HealingSimulation:
             self._biology(state, 1.0)
         f = self.cells.cell_fraction(state.arrays)
         mats = self._materials(state, f)
-        res = self._mechanics(day, mats, state)
-        t_fe = time.perf_counter() - t0
-        st = self._stimuli(day, res.x)
+        if self.is_mechanics_day(day):
+            res = self._mechanics(day, mats, state)
+            t_fe = time.perf_counter() - t0
+            st = self._stimuli(day, res.x)
+            if self.mechanics_every > 1:  # held for the days until the next analysis
+                state.arrays[HELD_PREFIX + "x"][...] = res.x
+                for k in self._stimulus_names():
+                    state.arrays[HELD_PREFIX + k][...] = st[k]
+        else:  # the last analysis's solution and stimuli
+            res = RampResult(x=state.arrays[HELD_PREFIX + "x"].copy(), times=self.times,
+                             iterations=[0], newton_iterations=[0])
+            t_fe = time.perf_counter() - t0
+            st = Stimuli({k: state.arrays[HELD_PREFIX + k].copy()
+                          for k in self._stimulus_names()}, STIMULUS_UNITS)
         codes, rule_fields = self._regulate(day, st, state)
         state.day = day
         return self._report(state, f, mats, res, st, codes, rule_fields, t0, t_fe)
@@ -246,8 +284,9 @@ class HealingSimulation:
         Large strain's predictor starts from the state's memory (exact on a resume)."""
         memory = self._memory(state)
         if memory is not None:
-            # the memory was saved with the day before's steps (their forces key it)
-            self.poro.formulation.load_memory(self._ramp_keys(day - 1), memory)
+            # the memory was saved with the last analysis's steps (their forces key it)
+            self.poro.formulation.load_memory(self._ramp_keys(self._last_mechanics_day(day)),
+                                              memory)
         self.poro.set_materials(mats)
         try:
             res = self.poro.run(self.times, self._day_forces(day))
