@@ -100,6 +100,20 @@ def test_sigkill_then_resume_with_a_load_programme_in_large_strain(tmp_path):
     _kill_resume_compare(ref, tmp_path, args, days)
 
 
+@pytest.mark.slow
+def test_sigkill_then_resume_with_mechanics_every_3(tmp_path):
+    """The stimuli held between the analyses are checkpointed: killed after day 2 (a day
+    between the analyses of days 0 and 3), the resumed run is the uninterrupted one."""
+    days = 9
+    args = [a if a != "30" else str(days) for a in ARGS] + [
+        "--set", "mechanics.kinematics=large", "--set", "model.mechanics_every=3"]
+    ref = tmp_path / "ref"
+    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    _kill_resume_compare(ref, tmp_path, args, days)
+
+
 def _kill_resume_compare(reference, tmp_path, args, days):
     """Kill -9 a run after day 2, resume it, compare with the uninterrupted ``reference``."""
     out = tmp_path / "run"

@@ -217,7 +217,9 @@ def predict(config) -> Prediction:
     grow = (unknowns / N0_UNKNOWNS) ** expo
     diffusion_s = sweeps * elements * SECONDS_PER_ELEMENT_UPDATE
     steps = int(config.loading.ramp_steps)
-    solves = days * steps
+    # the analysis runs on the days that are multiples of model.mechanics_every
+    mdays = math.ceil(days / max(1, int(getattr(m, "mechanics_every", 1))))
+    solves = mdays * steps
     mech = getattr(config, "mechanics", None)
     if getattr(mech, "kinematics", "small") == "large":
         # large strain: Newton iterations per ramp step, each with its element assembly,
@@ -225,10 +227,10 @@ def predict(config) -> Prediction:
         fact, sol, asm = LARGE_STRAIN_COST[getattr(mech, "newton", "full")]
         day_mech = grow * (setup * max(1.0, fact * steps) + step * sol * steps) \
             + asm * elements * LARGE_STRAIN_NEWTON_MIN * steps
-        seconds = days * (day_mech + diffusion_s)
-        solves = int(days * sol * steps)
+        seconds = mdays * day_mech + days * diffusion_s
+        solves = int(mdays * sol * steps)
     else:
-        seconds = days * (grow * (setup + step * steps) + diffusion_s)
+        seconds = mdays * grow * (setup + step * steps) + days * diffusion_s
     return Prediction(elements=elements, unknowns=unknowns, diffusion_substeps_per_day=substeps,
                       diffusion_seconds_per_day=diffusion_s,
                       linear_solves=solves, solver=solver,
