@@ -76,8 +76,15 @@ def test_sigkill_then_resume_each_cell_model(model, tmp_path):
 def test_sigkill_then_resume_in_large_strain(tmp_path):
     """Large strain carries a day-to-day Newton predictor: its memory is checkpointed
     with the state, so the resumed run is the uninterrupted one bit for bit too."""
-    days = 12
+    _large_strain_kill_resume(tmp_path, 12, [])
+
+
+def _large_strain_kill_resume(tmp_path, days, sets):
+    """A large-strain run of ``days`` with the extra ``--set`` values ``sets``, then the
+    same killed after day 2 and resumed: the two histories are compared."""
     args = [a if a != "30" else str(days) for a in ARGS] + ["--set", "mechanics.kinematics=large"]
+    for s in sets:
+        args += ["--set", s]
     ref = tmp_path / "ref"
     r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
                        timeout=600)
@@ -89,29 +96,15 @@ def test_sigkill_then_resume_in_large_strain(tmp_path):
 def test_sigkill_then_resume_with_a_load_programme_in_large_strain(tmp_path):
     """A load programme changes the steps' forces day by day (they key the predictor's
     memory) and stays constant from day 6: the resumed run is the uninterrupted one."""
-    days = 9
-    args = [a if a != "30" else str(days) for a in ARGS] + [
-        "--set", "mechanics.kinematics=large", "--set", "loading.schedule_days=[0, 4, 6]",
-        "--set", "loading.schedule_factors=[0.5, 0.8, 1.0]"]
-    ref = tmp_path / "ref"
-    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    _kill_resume_compare(ref, tmp_path, args, days)
+    _large_strain_kill_resume(tmp_path, 9, ["loading.schedule_days=[0, 4, 6]",
+                                            "loading.schedule_factors=[0.5, 0.8, 1.0]"])
 
 
 @pytest.mark.slow
 def test_sigkill_then_resume_with_mechanics_every_3(tmp_path):
     """The stimuli held between the analyses are checkpointed: killed after day 2 (a day
     between the analyses of days 0 and 3), the resumed run is the uninterrupted one."""
-    days = 9
-    args = [a if a != "30" else str(days) for a in ARGS] + [
-        "--set", "mechanics.kinematics=large", "--set", "model.mechanics_every=3"]
-    ref = tmp_path / "ref"
-    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    _kill_resume_compare(ref, tmp_path, args, days)
+    _large_strain_kill_resume(tmp_path, 9, ["model.mechanics_every=3"])
 
 
 def _kill_resume_compare(reference, tmp_path, args, days):
