@@ -3,7 +3,8 @@ model, small strain, at several spacings (tcallus.verify.axial3d.day0_ifs).
 
 Per spacing h (mm) and 3D solver (``--solvers``: ``direct``, the multifrontal method on
 the grid's 3D nested dissection; ``mf-mg``, the matrix-free multigrid GMRES): the 2D IFS,
-the 3D IFS, their ratio, the 3D voxels and unknowns, the seconds of the pair, the
+the 3D IFS, their ratio, the ratios 3D / 2D of the gap's volume-weighted means of the
+octahedral shear strain and of the fluid velocity, the 3D voxels and unknowns, the seconds of the pair, the
 seconds of the 3D ramp (10 steps), its ratio to the first solver's in the same process,
 the solver's iterations and the relative difference of the peak-load state to the first
 solver's. It asserts nothing.
@@ -41,8 +42,9 @@ def main(argv=None):
     from tcallus.verify.axial3d import day0_ifs
 
     runtime.init("cpu")
-    print(f"{'h mm':>5} {'solver':>7} {'IFS 2D':>8} {'IFS 3D':>8} {'3D/2D':>6} {'voxels':>7} "
-          f"{'unknowns':>9} {'s':>6} {'ramp s':>7} {'/first':>7} {'its':>6} {'diff':>8}")
+    print(f"{'h mm':>5} {'solver':>7} {'IFS 2D':>8} {'IFS 3D':>8} {'3D/2D':>6} {'gam3/2':>6} "
+          f"{'vel3/2':>6} {'voxels':>7} {'unknowns':>9} {'s':>6} {'ramp s':>7} {'/first':>7} "
+          f"{'its':>6} {'diff':>8}")
     rows = []
     for h in args.h:
         base = None
@@ -60,7 +62,8 @@ def main(argv=None):
             r["ratio_to_base"] = r["solve_s"] / tb
             rows.append(r)
             print(f"{h:5.2f} {name:>7} {r['ifs_2d']:8.4f} {r['ifs_3d']:8.4f} {r['ratio']:6.3f} "
-                  f"{r['elements_3d']:7d} {r['unknowns_3d']:9d} {r['seconds']:6.1f} "
+                  f"{r['gap_gamma_3d'] / r['gap_gamma_2d']:6.3f} "
+                  f"{r['gap_velocity_3d'] / r['gap_velocity_2d']:6.3f} {r['elements_3d']:7d} {r['unknowns_3d']:9d} {r['seconds']:6.1f} "
                   f"{r['solve_s']:7.1f} {r['ratio_to_base']:7.2f} {r['iterations']:6d} "
                   f"{r['diff']:8.1e}", flush=True)
     return rows

@@ -182,6 +182,10 @@ def test_day0_3d_axial_is_close_to_the_axisymmetric_model():
     r = day0_ifs(2.0)
     assert 0.94 < r["ratio"] < 1.0
     assert r["ifs_2d"] == pytest.approx(0.18240443306433876, rel=1e-6)
+    # the gap's mean stimuli within 5 % (measured 3.7 % and 4.1 % at 2 mm, 0.8 % and 3.1 %
+    # at 0.5 mm)
+    assert r["gap_gamma_3d"] == pytest.approx(r["gap_gamma_2d"], rel=0.05)
+    assert r["gap_velocity_3d"] == pytest.approx(r["gap_velocity_2d"], rel=0.05)
 
 
 def test_torsion_constant_of_a_square_and_of_the_voxel_ring():

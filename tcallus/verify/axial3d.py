@@ -15,8 +15,9 @@ import numpy as np
 
 
 def day0_ifs(h: float, config=None, solver=None, return_state: bool = False) -> dict:
-    """{h, ifs_2d, ifs_3d, ratio, elements_3d, unknowns_3d, solve_s, iterations} at
-    spacing ``h`` (mm); ``solver``: the 3D model's linear solver (default: the direct
+    """{h, ifs_2d, ifs_3d, ratio, gap_gamma_2d / _3d, gap_velocity_2d / _3d (the gap's
+    volume-weighted means of the octahedral shear strain and of the fluid velocity, um/s),
+    elements_3d, unknowns_3d, solve_s, iterations} at spacing ``h`` (mm); ``solver``: the 3D model's linear solver (default: the direct
     solver), e.g. ``make_solver("mf-mg")``; ``return_state``: also ``x``, the state at
     peak load."""
     import time
@@ -46,8 +47,8 @@ def day0_ifs(h: float, config=None, solver=None, return_state: bool = False) -> 
     m3 = build_callus_model_3d(geo.CallusDimensions(**cfg.geometry.dims_dict()), h,
                                far_field_factor=cfg.model.far_field_factor)
     reg3 = m3.region.ravel()
-    E, nu, perm = (np.array([by_region.get(int(c), {}).get(k, 1.0) for c in reg3])
-                   for k in ("E", "nu", "perm"))
+    E, nu, perm, poro = (np.array([by_region.get(int(c), {}).get(k, 1.0) for c in reg3])
+                         for k in ("E", "nu", "perm", "porosity"))
     lo = cfg.loading
     force = float(lo.peak_force) / 4.0  # the quarter
     traction = -force / float(m3.load_areas.sum())
@@ -62,8 +63,20 @@ def day0_ifs(h: float, config=None, solver=None, return_state: bool = False) -> 
     solve_s = time.perf_counter() - t0
     u, _ = model.nodal(x)
     ifs3 = m3.interfragmentary_strain(u)
+    # the gap's volume-weighted means of the two stimuli, 3D against the 2D history row's
+    st3 = model.stimuli(x, porosity=poro)
+    vol = np.prod(np.meshgrid(*m3.grid.spacing(), indexing="ij"), axis=0).ravel()
+    gap = reg3 == geo.GAP
+    means3 = {k: float(np.sum(st3[k][gap] * vol[gap]) / vol[gap].sum())
+              for k in ("octahedral_shear_strain", "fluid_velocity_um_s")}
     model.solver.close()
+    gap_2d = {"octahedral_shear_strain": float(r2.row["gap_gamma_mean"]),
+              "fluid_velocity_um_s": float(r2.row["gap_velocity_mean_um_s"])}
     return {"h": float(h), "ifs_2d": float(r2.ifs), "ifs_3d": ifs3, "ratio": ifs3 / float(r2.ifs),
+            "gap_gamma_2d": gap_2d["octahedral_shear_strain"],
+            "gap_gamma_3d": means3["octahedral_shear_strain"],
+            "gap_velocity_2d": gap_2d["fluid_velocity_um_s"],
+            "gap_velocity_3d": means3["fluid_velocity_um_s"],
             "elements_3d": int(m3.grid.active.sum()), "unknowns_3d": model.n_u + model.n_p,
             "solve_s": solve_s, "iterations": int(model.solver.stats["iterations"]),
             **({"x": x} if return_state else {})}
