@@ -293,3 +293,22 @@ def test_auto_memory_model_grows_like_nested_dissection():
     assert 150 < AutoSolver.direct_mb(114_255) < 450
     assert AutoSolver.direct_mb(7_300_000) > 0.4 * 24_000
     assert AutoSolver.direct_mb(2 * 10 ** 6) > 2 * AutoSolver.direct_mb(10 ** 6)
+
+
+def test_auto_in_3d_predicts_the_3d_fill_and_falls_back_to_mf_mg():
+    """3D grids fill as n^(4/3) (bench/hex_box.py: a 198 MB factor at 35,326 unknowns, the
+    2D model would say ~45 MB), and beyond the direct solver auto takes mf-mg (mg-gmres is
+    2D only); on the 3D column it stays direct."""
+    from tcallus.verify import column3d as c3
+
+    assert 0.8 < AutoSolver.direct_mb(35_326, 3) / (1.5 * 198) < 1.25
+    assert AutoSolver.direct_mb(35_326, 3) > 3 * AutoSolver.direct_mb(35_326, 2)
+    assert AutoSolver().choose(10 ** 8, 3) == "mf-mg"
+    assert AutoSolver(threshold=0).choose(10, 3) == "mf-mg"
+    model = c3.column_model(8, E=1.0, nu=0.2, k=1e-2, h=1.0, sigma0=0.1)
+    model.solver = AutoSolver(threshold=0)
+    xm = model.run([0.05, 0.1], [1.0, 1.0])
+    assert model.solver.inner.name == "mf-mg"
+    model.solver = make_solver("direct")
+    xd = model.run([0.05, 0.1], [1.0, 1.0])
+    assert np.linalg.norm(xm[-1] - xd[-1]) <= 1e-5 * np.linalg.norm(xd[-1])

@@ -1,4 +1,5 @@
-"""The ``auto`` solver: ``direct`` while its factor fits in memory, ``mg-gmres`` beyond."""
+"""The ``auto`` solver: ``direct`` while its factor fits in memory, then the multigrid
+solver of the grid's dimension (``mg-gmres`` in 2D, ``mf-mg`` in 3D)."""
 from __future__ import annotations
 
 import logging
@@ -40,6 +41,10 @@ class AutoSolver(LinearSolver):
     name = "auto"
     #: factor values per unknown and log2(unknowns), fitted at L2-L3
     DIRECT_ENTRIES_PER_DOF_LOG = 11.0
+    #: 3D grids: factor values per unknown^(4/3) (nested dissection of a 3D grid), fitted on
+    #: the hexahedral boxes of bench/hex_box.py: 7.9M values at 15,262 unknowns (20.9), 24.7M
+    #: at 35,326 (21.3)
+    DIRECT_ENTRIES_3D = 21.3
     #: peak memory over the factor's (the step matrix, transient fronts), measured at L2-L3
     DIRECT_OVERHEAD = 1.5
 
@@ -54,20 +59,31 @@ class AutoSolver(LinearSolver):
         self.processes = int(processes)
         self.inner: LinearSolver | None = None
 
-    def choose(self, n: int) -> str:
-        """'direct' or 'mg-gmres' for a system of n unknowns."""
+    def choose(self, n: int, ndim: int = 2) -> str:
+        """'direct', or beyond it the multigrid solver of the dimension ('mg-gmres' in
+        2D, 'mf-mg' in 3D), for a system of n unknowns on an ``ndim``-D grid. The
+        bench says direct is the fastest wherever it fits (bench/README.md: 2.5-4x
+        mg-gmres and mf-mg at L0-L3 in 2D, 2.2-2.6x mf-mg on the 3D callus up to 43k
+        unknowns), so the rule is its memory."""
+        beyond = "mf-mg" if ndim == 3 else "mg-gmres"
         if self.threshold is not None:
-            return "mg-gmres" if n >= self.threshold else "direct"
-        return "direct" if self.direct_mb(n) <= self.memory_fraction * _mem_total_mb() else "mg-gmres"
+            return beyond if n >= self.threshold else "direct"
+        fits = self.direct_mb(n, ndim) <= self.memory_fraction * _mem_total_mb()
+        return "direct" if fits else beyond
 
     @classmethod
-    def direct_mb(cls, n: int) -> float:
-        """Predicted peak memory (MB) of the direct solver for n unknowns."""
-        entries = cls.DIRECT_ENTRIES_PER_DOF_LOG * n * np.log2(max(n, 2))
+    def direct_mb(cls, n: int, ndim: int = 2) -> float:
+        """Predicted peak memory (MB) of the direct solver for n unknowns on an
+        ``ndim``-D grid."""
+        if ndim == 3:
+            entries = cls.DIRECT_ENTRIES_3D * float(n) ** (4.0 / 3.0)
+        else:
+            entries = cls.DIRECT_ENTRIES_PER_DOF_LOG * n * np.log2(max(n, 2))
         return cls.DIRECT_OVERHEAD * 8.0 * entries / 2 ** 20
 
     def _setup(self, system):
-        name = self.choose(system.n)
+        ndim = len(system.hints.axes) if system.hints is not None else 2
+        name = self.choose(system.n, ndim)
         if self.inner is None or self.inner.name != name:
             if self.inner is not None:
                 self.inner.close()
@@ -75,12 +91,16 @@ class AutoSolver(LinearSolver):
                 from .multigrid.gmres import MultigridGMRES
 
                 self.inner = MultigridGMRES(**self._mg_options)
+            elif name == "mf-mg":
+                from .matfree.mf_mg import MatrixFreeMG
+
+                self.inner = MatrixFreeMG(**self._mg_options)
             else:
                 from .direct.solver import DirectSolver
 
                 self.inner = DirectSolver(processes=self.processes)
             log.info("solver auto: direct predicted %.0f MB for %d unknowns",
-                     self.direct_mb(system.n), system.n)
+                     self.direct_mb(system.n, ndim), system.n)
             log.info("solver auto: %s for %d unknowns", name, system.n)
         self.inner.prepare(system)
 
