@@ -102,12 +102,18 @@ def test_jacobi_minres_matches_refined_superlu(which, fused, request):
     assert s.last_iterations == 0
 
 
-def test_jacobi_minres_over_a_ramp_matches_direct(callus):
+def _ramp(callus, solver, steps):
+    """The states of a ``steps``-step 500 N ramp on the callus with ``solver``."""
     cm, bc, mat, *_ = callus
-    t, f = ramp_history(500.0, 0.5, 4)
-    rd = PoroelasticModel(cm.grid, bc, mat, solver="direct").run(t, f, record=lambda _, x: x.copy())
+    t, f = ramp_history(500.0, 0.5, steps)
+    model = PoroelasticModel(cm.grid, bc, mat, solver=solver)
+    return model.run(t, f, record=lambda _, x: x.copy())
+
+
+def test_jacobi_minres_over_a_ramp_matches_direct(callus):
+    rd = _ramp(callus, "direct", 4)
     solver = make_solver("jacobi-cg")
-    rj = PoroelasticModel(cm.grid, bc, mat, solver=solver).run(t, f, record=lambda _, x: x.copy())
+    rj = _ramp(callus, solver, 4)
     for xd, xj in zip(rd.records, rj.records):
         assert np.linalg.norm(xj - xd) <= 1e-6 * np.linalg.norm(xd)
     # the ramp's extrapolated starts save iterations over cold solves of the same steps
@@ -162,15 +168,12 @@ def test_on_the_fly_operator_equals_the_assembled_blocks(callus):
 
 
 def test_mf_mg_over_a_ramp_matches_direct_with_flat_iterations(callus):
-    cm, bc, mat, *_ = callus
-    t, f = ramp_history(500.0, 0.5, 5)
-    rd = PoroelasticModel(cm.grid, bc, mat, solver="direct").run(t, f, record=lambda _, x: x.copy())
+    rd = _ramp(callus, "direct", 5)
     solver = make_solver("mf-mg")
-    rm = PoroelasticModel(cm.grid, bc, mat, solver=solver).run(t, f, record=lambda _, x: x.copy())
+    rm = _ramp(callus, solver, 5)
     for xd, xm in zip(rd.records, rm.records):  # the default block tolerance 5e-8
         assert np.linalg.norm(xm - xd) <= 1e-5 * np.linalg.norm(xd)
-    tight = PoroelasticModel(cm.grid, bc, mat, solver=make_solver("mf-mg", rtol=1e-10)).run(
-        t, f, record=lambda _, x: x.copy())
+    tight = _ramp(callus, make_solver("mf-mg", rtol=1e-10), 5)
     for xd, xm in zip(rd.records, tight.records):
         assert np.linalg.norm(xm - xd) <= 1e-8 * np.linalg.norm(xd)
     assert 0 < max(rm.iterations) < 60, rm.iterations

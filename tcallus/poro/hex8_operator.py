@@ -16,7 +16,7 @@ import numpy as np
 import taichi as ti
 
 from .axisym_operator import COUPLING, FULL, MODES, P_BLOCK, U_BLOCK
-from .hex8 import _shape
+from .hex8 import _box, _shape
 from .operator_base import OnTheFlyOperator
 
 ARR = ti.types.ndarray()
@@ -33,9 +33,7 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
     i = e // (ny * nz)
     j = (e // nz) % ny
     k = e % nz
-    hx = xn[i + 1] - xn[i]
-    hy = yn[j + 1] - yn[j]
-    hz = zn[k + 1] - zn[k]
+    hx, hy, hz = _box(e, xn, yn, zn)
     lam = lam_e[e]
     mu = mu_e[e]
     Ha = lam + 2.0 * mu
