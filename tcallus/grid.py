@@ -146,6 +146,22 @@ class AxisymGrid:
             raise ValueError(f"side={side!r}; allowed: axis, outer, bottom, top")
         return m & self.active_nodes()
 
+    # what writers and messages need of any grid (also StructuredGrid) ------------
+    #: the coordinate names of the axes (messages, saved arrays)
+    axis_names = ("r", "z")
+    ndim = 2
+
+    def coordinate_arrays(self) -> dict[str, np.ndarray]:
+        """The node coordinates per axis, as saved in each day's npz (mm)."""
+        return {"r_nodes": self.r_nodes, "z_nodes": self.z_nodes}
+
+    def vtk_cells(self) -> tuple[np.ndarray, str, np.ndarray]:
+        """(points (n_nodes, 3) mm with r -> x, z -> y, the meshio cell type, the active
+        elements' node lists): the grid as ParaView reads it."""
+        R, Z = self.node_coords()
+        pts = np.stack([R.ravel(), Z.ravel(), np.zeros(R.size)], axis=1)
+        return pts, "quad", self.element_nodes()[self.active.ravel()]
+
     def exposed_faces(self) -> dict[str, np.ndarray]:
         """Faces of active elements not shared with another active element.
 

@@ -327,10 +327,11 @@ def test_replace_and_diff():
 # presets and files --------------------------------------------------------------------
 def test_presets():
     assert set(PRESETS) == {"paper-soft-tissue", "paper-periosteum", "paper-marrow",
-                            "paper-all", "paper-instant"}
+                            "paper-all", "paper-instant", "axial-3d"}
     for name, values in PRESETS.items():
         c = apply_preset(D, name)
-        assert c.model.origin == values["model.origin"]
+        for key, value in values.items():
+            assert c.get(key) == value
     with pytest.raises(ConfigError, match=r"unknown preset 'paper-marow' "
                                           r"\(did you mean 'paper-marrow'\?\)"):
         apply_preset(D, "paper-marow")

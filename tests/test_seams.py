@@ -13,7 +13,7 @@ from tcallus.healing import regulation as rg
 from tcallus.healing.regulation import RuleResult
 from tcallus.io.run_folder import run_to_folder
 from tcallus.healing.simulation import HealingSimulation, SimulationError
-from tcallus.healing.stimuli import UNITS
+from tcallus.healing.stimuli import CARTESIAN_ONLY, UNITS
 from tcallus.healing.tissues import CODE_DTYPE, TissueCode
 
 COARSE = {"model.element_size": 1.0, "model.origin": "soft_tissue"}
@@ -83,7 +83,8 @@ def test_custom_cell_model_and_rule_plug_in():
         # the model's arrays are the day's fields, the rule's diagnostics too
         np.testing.assert_array_equal(r.fields["growth_factor"], st.arrays["growth_factor"])
         assert "shear_ratio" in r.fields and "stimulus" not in r.fields
-        assert set(UNITS) <= set(r.fields)  # every declared stimulus is computed
+        # every declared stimulus is computed (but the 3D model's Cartesian strains)
+        assert set(UNITS) - set(CARTESIAN_ONLY) <= set(r.fields)
         g = r.fields["octahedral_shear_strain"]
         want = np.where(g > 0.05, TissueCode.FIBROUS, TissueCode.MATURE_BONE)
         np.testing.assert_array_equal(r.fields["tissue_code"][sim.regulated], want[sim.regulated])

@@ -93,6 +93,7 @@ PRESETS: dict[str, dict[str, object]] = {
     "paper-marrow": {"model.origin": "marrow"},
     "paper-all": {"model.origin": "all"},
     "paper-instant": {"model.origin": "instant"},
+    "axial-3d": {"model.dimension": 3, "mechanics.kinematics": "small"},
 }
 
 #: one-line description of each preset
@@ -102,6 +103,8 @@ PRESET_HELP: dict[str, str] = {
     "paper-marrow": "cells from the bone marrow (Fig. 6c)",
     "paper-all": "cells from all three origins (Fig. 6d)",
     "paper-instant": "cells everywhere from day 0, n = n_max (section 2.4)",
+    "axial-3d": "the paper's 500 N on the callus voxelised in 3D (quarter model, 1 mm voxels, "
+                "small strain)",
 }
 
 

@@ -45,6 +45,41 @@ RENAMED_KEYS: dict[str, str] = {}
 MATRIX_FREE_SOLVERS = ("jacobi-cg", "mf-mg")
 
 
+#: solvers that take the 3D model's step system (mg-gmres, schur-cg and taichi-ldlt are
+#: built on the 2D axisymmetric discretisation)
+SOLVERS_3D = ("auto", "direct", "mf-mg", "jacobi-cg")
+#: the key, its value in a 3D run's refusal, and why (checked in order)
+_NOT_IN_3D = (
+    ("mechanics.kinematics", "large", "large strain is built for the 2D model only; run 3D "
+     "with --set mechanics.kinematics=small (or --preset axial-3d)"),
+    ("loading.load_mode", "rigid", "the 3D model loads the cortex end by a uniform traction"),
+    ("cells.moving_origin", True, "the moving soft-tissue origin is built for the 2D model "
+     "only"),
+)
+
+
+def check_3d(config) -> None:
+    """The keys a 3D run (model.dimension = 3) refuses, one line naming each."""
+    for key, bad, why in _NOT_IN_3D:
+        if config.get(key) == bad:
+            raise ConfigError(f"{key} = {bad!r} with model.dimension = 3: {why}")
+    if config.loading.fixator_axial_stiffness > 0:
+        raise ConfigError("loading.fixator_axial_stiffness with model.dimension = 3: the "
+                          "fixator is built for the 2D model only")
+    if config.cells.model != "diffusion":
+        raise ConfigError(f"cells.model = {config.cells.model!r} with model.dimension = 3: "
+                          "the 3D model runs the paper's diffusion model only (allowed: "
+                          "diffusion)")
+    if config.solver.name not in SOLVERS_3D:
+        raise ConfigError(f"solver.name = {config.solver.name!r} with model.dimension = 3; "
+                          f"allowed in 3D: {', '.join(SOLVERS_3D)}")
+    m = config.model
+    for key, default in (("level", 0), ("element_size", 0.5)):
+        if getattr(m, key) != default:
+            raise ConfigError(f"model.{key} = {getattr(m, key)!r} is a key of the 2D model; "
+                              "the 3D model's spacing is model.voxel_size (mm)")
+
+
 def walk(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field, Any]]:
     """Yield ``(full_key, field, value)`` of every parameter, depth first, in field order."""
     for f in fields(obj):
@@ -249,6 +284,13 @@ class ConfigBase(Section):
                                   f"{solver.name!r}: the matrix-free operators do not include "
                                   "the fixator; use auto, direct, mg-gmres, schur-cg or "
                                   "taichi-ldlt")
+        model = getattr(self, "model", None)
+        if model is not None and getattr(model, "dimension", 2) == 3:
+            check_3d(self)
+        elif model is not None and model.voxel_size != 1.0:
+            raise ConfigError(f"model.voxel_size = {model.voxel_size:g} is a key of the 3D "
+                              "model (model.dimension = 3); the 2D model's spacing is "
+                              "model.element_size / 2**model.level")
         if (solver is not None and mech is not None and solver.name in MATRIX_FREE_SOLVERS
                 and mech.kinematics != "small"):
             raise ConfigError(f"solver.name = {solver.name!r} takes the small-strain step "

@@ -74,6 +74,36 @@ class StructuredGrid:
     def nodes_per_element(self) -> int:
         return 2 ** self.ndim
 
+    @property
+    def n_active(self) -> int:
+        return int(self.active.sum())
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return AXIS_NAMES[:self.ndim]
+
+    def element_centres(self) -> tuple[np.ndarray, ...]:
+        """The element centre coordinates, one array of the element shape per axis (mm)."""
+        return tuple(np.meshgrid(*[0.5 * (a[1:] + a[:-1]) for a in self.axes], indexing="ij"))
+
+    def element_volumes(self) -> np.ndarray:
+        """Element volumes (element shape; mm^3, 2D: mm^2)."""
+        return np.prod(np.meshgrid(*self.spacing(), indexing="ij"), axis=0)
+
+    def coordinate_arrays(self) -> dict[str, np.ndarray]:
+        """The node coordinates per axis, as saved in each day's npz (mm)."""
+        return {f"{n}_nodes": a for n, a in zip(self.axis_names, self.axes)}
+
+    def vtk_cells(self) -> tuple[np.ndarray, str, np.ndarray]:
+        """(points (n_nodes, 3) mm, the meshio cell type, the active elements' node lists
+        in VTK order): the grid as ParaView reads it."""
+        pts = self.node_coordinates()
+        if self.ndim == 2:
+            pts = np.concatenate([pts, np.zeros((pts.shape[0], 1))], axis=1)
+            return pts, "quad", self.element_nodes()[self.active.ravel()][:, [0, 1, 3, 2]]
+        order = [0, 1, 3, 2, 4, 5, 7, 6]  # lexicographic -> VTK_HEXAHEDRON
+        return pts, "hexahedron", self.element_nodes()[self.active.ravel()][:, order]
+
     def spacing(self) -> tuple[np.ndarray, ...]:
         """Element sizes along each axis (one array per axis)."""
         return tuple(np.diff(x) for x in self.axes)

@@ -129,10 +129,7 @@ class DiffusionCells:
         self.n_max = float(n_max)
         self._solver = None
         if self.source is not None:
-            # imported here: this module is imported by the config, which must not load Taichi
-            from .diffusion import CellDiffusion
-
-            self._solver = CellDiffusion(grid, self.domain, self.source, n_max=self.n_max)
+            self._solver = cell_diffusion(grid, self.domain, self.source, n_max=self.n_max)
 
     @classmethod
     def from_config(cls, config, geometry) -> "DiffusionCells":
@@ -159,6 +156,36 @@ class DiffusionCells:
         if self._solver is not None:
             out["diffusion_mm2_per_day"] = self.D
         return out
+
+
+def cell_diffusion(grid, domain, source, *, n_max: float):
+    """The finite-volume diffusion solver of ``grid``: the axisymmetric one
+    (:class:`tcallus.healing.diffusion.CellDiffusion`) or, on a 3D structured grid, the
+    voxel one (:class:`tcallus.healing.diffusion3d.CellDiffusion3D`)."""
+    # imported here: this module is imported by the config, which must not load Taichi
+    from ..grids.structured import StructuredGrid
+
+    if isinstance(grid, StructuredGrid):
+        from .diffusion3d import CellDiffusion3D as solver
+    else:
+        from .diffusion import CellDiffusion as solver
+    return solver(grid, domain, source, n_max=n_max)
+
+
+def diffusion_stable_dt(grid, D: float) -> float:
+    """The largest explicit substep (days) of :func:`cell_diffusion` on ``grid`` for ``D``
+    (mm^2/day), without allocating a solver (the preflight's bound)."""
+    from ..grids.structured import StructuredGrid
+
+    if isinstance(grid, StructuredGrid):
+        from .diffusion import SAFETY
+        from .diffusion3d import face_coefficients
+
+        gmax = float(face_coefficients(grid, grid.active)[0].sum(-1).max())
+        return math.inf if D == 0.0 or gmax == 0.0 else SAFETY / (D * gmax)
+    from .diffusion import stable_dt
+
+    return stable_dt(grid, D)
 
 
 def _diffusion(config, geometry) -> CellModel:

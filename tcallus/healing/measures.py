@@ -48,13 +48,14 @@ def bone_elements(fractions: dict, regulated: np.ndarray) -> np.ndarray:
 
 
 def _joins_cortex_to_plane(bone: np.ndarray, cortex: np.ndarray) -> bool:
-    """A 4-connected path through ``bone`` elements from one next to the ``cortex``
-    to the symmetry plane z = 0 (the first row of elements)."""
+    """A face-connected path (4-connected in 2D, 6-connected in 3D) through ``bone``
+    elements from one next to the ``cortex`` to the symmetry plane z = 0 (the first layer
+    of elements; z is the grid's last axis)."""
     lab, nlab = ndimage.label(bone | cortex)
     if nlab == 0:
         return False
     cortex_labels = set(np.unique(lab[cortex])) - {0}
-    bottom_labels = set(np.unique(lab[:, 0][bone[:, 0]])) - {0}
+    bottom_labels = set(np.unique(lab[..., 0][bone[..., 0]])) - {0}  # z is the last axis
     return bool(cortex_labels & bottom_labels)
 
 

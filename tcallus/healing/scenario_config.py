@@ -39,6 +39,14 @@ class ModelConfig(Section):
                        "dimensionless", min=0, max=5)
     element_size: float = param(0.5, "Element size of the near-field grid at level 0.", "mm",
                                 min=0.0, max=5.0, min_exclusive=True)
+    dimension: int = param(2, "Model dimension: 2 = the paper's axisymmetric quarter model "
+                           "(r, z); 3 = the same callus voxelised on a 3D structured grid "
+                           "(the quarter x, y, z >= 0 for the axial load; small strain only, "
+                           "cells.model = diffusion; docs/model.md, \"The callus in 3D\").",
+                           "dimensionless", min=2, max=3)
+    voxel_size: float = param(1.0, "Voxel edge of the 3D model near the callus (model.dimension "
+                              "= 3; the 2D model uses element_size and level). The far field "
+                              "is far_field_factor x coarser in z.", "mm", min=0.25, max=5.0)
     far_field_factor: float = param(
         2.0, "Axial spacing beyond both callus ends, as a multiple of the near-field element "
         "size (1 = uniform grid).", "dimensionless", min=1.0)

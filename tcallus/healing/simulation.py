@@ -38,13 +38,12 @@ from typing import Callable, Iterable, Protocol
 import numpy as np
 
 from ..linsolve.base import SolverError
-from ..linsolve.registry import solver_from_config
 from ..poro.assembly import ElementMaterials
-from ..poro.dofs import BoundaryConditions
-from ..poro.ramp import PoroelasticModel, RampResult, ramp_history
+from ..poro.ramp import RampResult, ramp_history
 from . import geometry as geo
 from . import measures
 from .cells import CellModel, make_cell_model
+from .discretisation import DIMENSIONS, platen_stiffness
 from .history_row import history_row, region_fractions
 from .materials import REGULATED_REGIONS, TissueHistory, element_materials
 from .regulation import RegulationRule, rule_from_config
@@ -113,13 +112,13 @@ class HealingSimulation:
     def __init__(self, config, *, cell_model: Callable[..., CellModel] | None = None,
                  rule: RegulationRule | None = None):
         self.config = config
-        m, g = config.model, config.geometry
-        self.geometry = geo.build_callus_model(
-            geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
-            far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
+        m = config.model
+        #: the builders of this dimension's geometry and mechanics (model.dimension)
+        self.discretisation = DIMENSIONS[m.dimension]
+        self.geometry = self.discretisation.geometry(config)
         gm = self.geometry
-        log.info("callus model level %d, h = %g mm: %d active elements (paper: %d)",
-                 gm.level, gm.h, gm.grid.n_active, geo.PAPER_ELEMENTS)
+        log.info("callus model (%dD), h = %g mm: %d active elements", gm.grid.ndim, gm.h,
+                 gm.grid.n_active)
         self.grid = gm.grid
         self.region = gm.region
         self.regulated = np.isin(gm.region, REGULATED_REGIONS)
@@ -135,28 +134,12 @@ class HealingSimulation:
         #: per-code (E MPa, nu, k mm^4/(N s), porosity) of the configured tissues
         self.table = property_arrays(config.tissues.table(), r.resorbed_tissue)
         L = config.loading
-        #: the fixator on the half model's loaded end (N/mm): pin to pin it spans twice the
-        #: end's displacement, so k_f x IFM = 2 k_f x u_end
-        self.platen_stiffness = 2.0 * float(L.fixator_axial_stiffness)
-        bc = BoundaryConditions(fix_ur=gm.axis_nodes, fix_uz=gm.symmetry_nodes,
-                                drained=gm.drained_nodes, load_mode=L.load_mode,
-                                load_nodes=gm.load_nodes, load_faces=gm.load_faces,
-                                platen_stiffness=self.platen_stiffness)
+        #: the fixator on the half model's loaded end (N/mm, 2D)
+        self.platen_stiffness = platen_stiffness(config)
         self.times, self.forces = ramp_history(L.peak_force, L.ramp_time, L.ramp_steps)
         self.cells = (make_cell_model if cell_model is None else cell_model)(config, gm)
-        # the formulation: small strain (today's linear model) or total-Lagrangian large strain
-        kinematics = {}
-        if config.mechanics.kinematics == "large":
-            from ..poro.large_strain import model_options
-
-            kinematics = model_options(config.mechanics)
-        self.poro = PoroelasticModel(self.grid, bc, self._materials(self.initial_state()),
-                                     solver=solver_from_config(config.solver),
-                                     stab_factor=config.solver.stabilisation, **kinematics)
-        if hasattr(self.poro.formulation, "element_label"):  # failures name the region
-            regions = self.region.ravel()
-            self.poro.formulation.element_label = (
-                lambda e: geo.REGION_NAMES.get(int(regions[e]), "?").replace("_", " "))
+        # the mechanics: 2D small or large strain, 3D small strain (tcallus.healing.discretisation)
+        self.poro = self.discretisation.mechanics(config, gm, self._materials(self.initial_state()))
         self.volumes = self.grid.element_volumes()
         #: the poroelastic analysis every this many days (model.mechanics_every)
         self.mechanics_every = int(m.mechanics_every)
@@ -192,7 +175,7 @@ class HealingSimulation:
                            for k, v in form.memory_arrays(self._ramp_keys()).items()})
         if getattr(self, "mechanics_every", 1) > 1 and form is not None:
             # what the days between analyses read (checkpointed with the state)
-            arrays[HELD_PREFIX + "x"] = np.zeros(self.poro.system.n)
+            arrays[HELD_PREFIX + "x"] = np.zeros(self.poro.n_unknowns)
             arrays.update({HELD_PREFIX + k: np.zeros(self.region.shape)
                            for k in self._stimulus_names()})
         return HealingState(day=-1, arrays=arrays, history=hist)
@@ -200,7 +183,7 @@ class HealingSimulation:
     def _stimulus_names(self) -> list[str]:
         """The names of the formulation's stimuli (of a zero solution: a kernel call)."""
         if self._names is None:
-            z = np.zeros(self.poro.system.n)
+            z = np.zeros(self.poro.n_unknowns)
             self._names = sorted(mechanical_stimuli(self.poro.stimuli(z), self.region.shape,
                                                     self.velocity))
         return self._names
@@ -331,8 +314,8 @@ class HealingSimulation:
     def _report(self, state, f, mats, res, st, codes, rule_fields, t0, t_fe) -> DayResult:
         """IFS, tissue fractions, bridging, the history row and the day's fields."""
         day = state.day
-        ur, uz, p = self.poro.nodal(res.x)
-        ifs = measures.interfragmentary_strain(self.geometry, uz)
+        nodal = self.poro.nodal_fields(res.x)
+        ifs = measures.interfragmentary_strain(self.geometry, nodal["u_z"])
         if hasattr(self.cells, "tissue_fractions"):  # tissues follow the model's own cells
             fr = self.cells.tissue_fractions(state.arrays)
         else:
@@ -364,10 +347,18 @@ class HealingSimulation:
             **rule_fields, "tissue_code": codes,
             **{f"fraction_{k}": v for k, v in fr.items()},
             **st,
-            "u_r": ur, "u_z": uz, "p": p,
+            **nodal,
         }
         return DayResult(day=day, ifs=ifs, row=row, fields=fields, settled=self.settled(state),
                          state=state)
+
+    def _where(self, flat: int) -> str:
+        """'the gap (element (i, j) at r = .. mm, z = .. mm)' of a flat element index."""
+        idx = np.unravel_index(int(flat), self.region.shape)
+        name = geo.REGION_NAMES.get(int(self.region[idx]), "?").replace("_", " ")
+        at = ", ".join(f"{n} = {float(c[idx]):.2f} mm"
+                       for n, c in zip(self.grid.axis_names, self.grid.element_centres()))
+        return f"the {name} (element {tuple(map(int, idx))} at {at})"
 
     def _check_finite(self, day, x, st):
         if not np.all(np.isfinite(x)):
@@ -375,28 +366,23 @@ class HealingSimulation:
         for name in st:  # every stimulus a rule may read (e.g. v = q / porosity)
             a = st[name]
             if not np.all(np.isfinite(a)):
-                i = np.unravel_index(int(np.argmax(~np.isfinite(a))), a.shape)
-                where = geo.REGION_NAMES.get(int(self.region[i]), "?").replace("_", " ")
-                rc, zc = (float(c[i]) for c in self.grid.element_centres())
+                i = int(np.argmax(~np.isfinite(a).ravel()))
                 raise SimulationError(
-                    f"day {day}: non-finite {name} ({a[i]}) in the {where} (element {tuple(map(int, i))} "
-                    f"at r = {rc:.2f} mm, z = {zc:.2f} mm): check the tissue properties there")
+                    f"day {day}: non-finite {name} ({a.ravel()[i]}) in {self._where(i)}: check "
+                    "the tissue properties there")
         g = st["octahedral_shear_strain"]
         limit = self.config.solver.strain_limit
         bad = ~np.isfinite(g) | (g > limit)
         if bad.any():
             # report the worst element
-            i, j = np.unravel_index(np.argmax(np.where(bad, np.nan_to_num(g, nan=np.inf), -1.0)), g.shape)
-            name = geo.REGION_NAMES.get(int(self.region[i, j]), "?").replace("_", " ")
-            rc, zc = (c[i, j] for c in self.grid.element_centres())
+            i = int(np.argmax(np.where(bad, np.nan_to_num(g, nan=np.inf), -1.0)))
             mech = self.config.mechanics
             model = (f"large-strain ({mech.solid}) model is implausible"
                      if mech.kinematics == "large" else "small-strain model is invalid")
             raise SimulationError(
-                f"day {day}: octahedral shear strain {g[i, j]:.3g} in the {name} (element "
-                f"({int(i)}, {int(j)}) at r = {rc:.2f} mm, z = {zc:.2f} mm) exceeds solver.strain_limit "
-                f"= {limit:g}: strain explosion, the {model} there (check tissue moduli and the "
-                "load)")
+                f"day {day}: octahedral shear strain {g.ravel()[i]:.3g} in {self._where(i)} "
+                f"exceeds solver.strain_limit = {limit:g}: strain explosion, the {model} there "
+                "(check tissue moduli and the load)")
 
     # healing measures (tcallus.healing.measures) --------------------------------
     def bridged(self, fr: dict) -> bool:

@@ -35,6 +35,8 @@ DEFAULT_VELOCITY = "interstitial"
 #: every stimulus the mechanics provides -> its unit
 UNITS: Mapping[str, str] = MappingProxyType({
     "eps_rr": "-", "eps_zz": "-", "eps_tt": "-", "eps_rz": "-",
+    # the 3D model's Cartesian components (tensor shear)
+    "eps_xx": "-", "eps_yy": "-", "eps_xy": "-", "eps_yz": "-", "eps_xz": "-",
     "eps_1": "-", "eps_2": "-", "eps_3": "-",  # principal strains, e1 >= e2 >= e3
     "eps_vol": "-",  # volumetric strain tr(eps)
     "octahedral_shear_strain": "-",
@@ -48,6 +50,11 @@ UNITS: Mapping[str, str] = MappingProxyType({
     "max_abs_principal_strain": "-",  # max(|eps_1|, |eps_3|): the largest principal strain magnitude
 })
 
+
+#: the strain components of one model only: the axisymmetric (r, z, theta) and the 3D
+#: Cartesian ones; every other name of :data:`UNITS` both models provide
+AXISYMMETRIC_ONLY = ("eps_rr", "eps_tt", "eps_rz")
+CARTESIAN_ONLY = ("eps_xx", "eps_yy", "eps_xy", "eps_yz", "eps_xz")
 
 #: stimuli :func:`mechanical_stimuli` derives from the formulation's base arrays:
 #: name -> (the base names it needs, the function of those arrays)

@@ -39,7 +39,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..healing import geometry as geo
-from ..healing.diffusion import stable_dt
+from ..healing.cells import diffusion_stable_dt as stable_dt
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +67,17 @@ SOLVER_COST = {
     "jacobi-cg": (0.0, 1.0, 2.0),  # matrix-free MINRES: ~2.5 s a cold solve at level 0
     "schur-cg": (0.0, 10.0, 1.5),  # ~30 s a step at level 0 measured
 }
+#: the same on the 3D voxel callus (model.dimension = 3) at N0_UNKNOWNS_3D unknowns (the
+#: quarter at 1 mm; bench/healing_3d.py: ~2.0 s factorisation, ~0.056 s a solve on the
+#: 2-core box), rounded down; mf-mg from bench/axial_3d.py (2-20x the direct day)
+N0_UNKNOWNS_3D = 42686
+SOLVER_COST_3D = {
+    "direct": (1.5, 0.04, 1.3),
+    "mf-mg": (1.0, 0.5, 1.1),
+    "jacobi-cg": (0.0, 20.0, 1.6),
+}
+#: grid dimension -> (the cost table, its reference unknowns)
+COSTS_BY_DIMENSION = {2: (SOLVER_COST, N0_UNKNOWNS), 3: (SOLVER_COST_3D, N0_UNKNOWNS_3D)}
 #: large strain (mechanics.kinematics = "large"), per ramp step of a day: (factorisations,
 #: linear solves, assembly s per element and Newton iteration) by mechanics.newton; at
 #: least LARGE_STRAIN_NEWTON_MIN Newton iterations a step. Measured on the level-0 callus
@@ -128,14 +139,14 @@ def free_disk_mb(folder: Path) -> float:
         return math.inf
 
 
-def _solver_memory_mb(name: str, n: int) -> tuple[str, float]:
+def _solver_memory_mb(name: str, n: int, ndim: int = 2) -> tuple[str, float]:
     """(solver that will run, its predicted peak MB); ``auto`` decides as AutoSolver does."""
     from ..linsolve.auto import AutoSolver
 
     if name == "auto":
-        name = AutoSolver().choose(n)
+        name = AutoSolver().choose(n, ndim)
     if name in ("direct", "taichi-ldlt"):
-        return name, AutoSolver.direct_mb(n)
+        return name, AutoSolver.direct_mb(n, ndim)
     return name, ITERATIVE_BYTES_PER_UNKNOWN * n / 2**20
 
 
@@ -200,21 +211,23 @@ def _cell_model_hint(config) -> str:
 
 def predict(config) -> Prediction:
     """The :class:`Prediction` of ``config`` (builds the grid only)."""
-    m, g = config.model, config.geometry
-    gm = geo.build_callus_model(
-        geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
-        far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
-    grid = gm.grid
-    elements = int(grid.nr * grid.nz)
-    unknowns = int(3 * (grid.nr + 1) * (grid.nz + 1))  # u_r, u_z, p per node (an upper bound)
+    from ..healing.discretisation import DIMENSIONS
+
+    m = config.model
+    grid = DIMENSIONS[m.dimension].geometry(config).grid
+    elements = int(grid.n_elements)
+    ndim = int(grid.ndim)
+    # u and p per node of an active element (an upper bound: less the prescribed ones)
+    unknowns = int((ndim + 1) * int(grid.active_nodes().sum()))
     substeps, sweeps = cell_substeps_per_day(config, grid)
-    solver, mem = _solver_memory_mb(config.solver.name, unknowns)
+    solver, mem = _solver_memory_mb(config.solver.name, unknowns, ndim)
     days = int(m.max_days) + 1
     every = max(1, int(getattr(config.output, "fields_every", 1) or 1))
     saved_days = min(days, math.ceil(days / every) + len(getattr(config.output, "map_days", ())) + 1)
     out_mb = OUTPUT_BYTES_PER_ELEMENT_DAY * elements * saved_days / 2**20
-    setup, step, expo = SOLVER_COST.get(solver, SOLVER_COST["direct"])
-    grow = (unknowns / N0_UNKNOWNS) ** expo
+    costs, n0 = COSTS_BY_DIMENSION[ndim]
+    setup, step, expo = costs.get(solver, costs["direct"])
+    grow = (unknowns / n0) ** expo
     diffusion_s = sweeps * elements * SECONDS_PER_ELEMENT_UPDATE
     steps = int(config.loading.ramp_steps)
     # the analysis runs on the days that are multiples of model.mechanics_every
@@ -237,6 +250,14 @@ def predict(config) -> Prediction:
                       solver_memory_mb=mem, output_mb=out_mb, seconds=seconds)
 
 
+def _spacing_keys(config) -> str:
+    """The keys that set the grid spacing, with their values (for messages)."""
+    m = config.model
+    if m.dimension == 3:
+        return f"model.voxel_size = {m.voxel_size:g} mm (model.dimension = 3)"
+    return f"model.level = {m.level} (model.element_size = {m.element_size:g} mm)"
+
+
 def check_run(config, folder: Path | None = None) -> Prediction:
     """Refuse (:class:`~tcallus.errors.InputError`) a run whose predicted cost is absurd.
 
@@ -250,21 +271,26 @@ def check_run(config, folder: Path | None = None) -> Prediction:
         raise InputError(
             f"cells.diffusion = {D:g} mm^2/day: the explicit cell-diffusion step would take "
             f"{p.diffusion_substeps_per_day:.3g} substeps per day on this grid "
-            f"({p.elements} elements at model.level = {config.model.level}, "
+            f"({p.elements} elements at {_spacing_keys(config)}, "
             f"~{p.diffusion_seconds_per_day:.3g} s a day; limit "
             f"{MAX_DIFFUSION_SUBSTEPS_PER_DAY:.0e} substeps and "
             f"{MAX_DIFFUSION_UPDATES_PER_DAY:.0e} element updates a day); "
             "measured progenitor-cell diffusion coefficients are of order 0.1-10 mm^2/day "
             "(the paper: 2.37, 0.34 for all origins): lower cells.diffusion "
-            "(0 = the paper's value) or model.level" + _cell_model_hint(config))
+            "(0 = the paper's value) or "
+            + ("raise model.voxel_size" if config.model.dimension == 3 else "model.level")
+            + _cell_model_hint(config))
     avail = available_memory_mb()
     if p.solver_memory_mb > MEMORY_SHARE * avail:
-        hint = ("use solver.name = \"mg-gmres\" (memory linear in the unknowns) or a lower "
-                "model.level" if p.solver in ("direct", "taichi-ldlt") else
-                "lower model.level or raise model.element_size")
+        if config.model.dimension == 3:
+            hint = ("raise model.voxel_size, or use solver.name = \"mf-mg\" (memory linear in "
+                    "the unknowns)" if p.solver == "direct" else "raise model.voxel_size")
+        else:
+            hint = ("use solver.name = \"mg-gmres\" (memory linear in the unknowns) or a lower "
+                    "model.level" if p.solver in ("direct", "taichi-ldlt") else
+                    "lower model.level or raise model.element_size")
         raise InputError(
-            f"model.level = {config.model.level} (model.element_size = "
-            f"{config.model.element_size:g} mm): {p.unknowns} unknowns; the {p.solver} solver "
+            f"{_spacing_keys(config)}: {p.unknowns} unknowns; the {p.solver} solver "
             f"would need ~{p.solver_memory_mb:.0f} MB, this machine has {avail:.0f} MB "
             f"available; {hint}")
     limit = float(getattr(config.runtime, "max_hours", 0.0) or 0.0)
@@ -273,8 +299,8 @@ def check_run(config, folder: Path | None = None) -> Prediction:
             f"runtime.max_hours = {limit:g}: this run is predicted to take at least "
             f"{p.seconds / 3600:.3g} hours ({p.linear_solves} linear solves with the {p.solver} "
             f"solver on {p.unknowns} unknowns: model.max_days = {config.model.max_days}, "
-            f"loading.ramp_steps = {config.loading.ramp_steps}, model.level = "
-            f"{config.model.level}); use a faster solver.name (direct), fewer "
+            f"loading.ramp_steps = {config.loading.ramp_steps}, "
+            f"{_spacing_keys(config)}); use a faster solver.name (direct), fewer "
             "loading.ramp_steps or days, or raise runtime.max_hours (0 = no limit)")
     if folder is not None:
         free = free_disk_mb(folder)

@@ -171,8 +171,10 @@ def write_figures(folder: Path, sim: HealingSimulation, label: str) -> None:
     from ..plot.replot import replot
 
     replot(folder, title=label)
-    plot_regions(sim.geometry, Path(folder) / "figures" / "regions.png",
-                 origin=None if sim.origin == "instant" else sim.origin)
+    model = sim.geometry.figure_model()  # None: no regions figure (the 3D model)
+    if model is not None:
+        plot_regions(model, Path(folder) / "figures" / "regions.png",
+                     origin=None if sim.origin == "instant" else sim.origin)
 
 
 def _prepare_resume(config, out: Path, allow_config_change: bool):
@@ -314,7 +316,7 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
         prog.close()
         rows = read_history(out / "history.csv") if (out / "history.csv").exists() else []
         extra = {**sim.parameters_used(),
-                 "elements_active": int(sim.grid.n_active), "dofs": int(sim.poro.system.n),
+                 "elements_active": int(sim.grid.n_active), "dofs": int(sim.poro.n_unknowns),
                  "wall_seconds_this_session": time.perf_counter() - t0,
                  "tcallus_version": __version__, "config_hash": config.hash(),
                  "config_hash_format": HASH_FORMAT,

@@ -40,14 +40,16 @@ from ..healing.stimuli import UNITS as STIMULUS_UNITS
 
 log = logging.getLogger(__name__)
 
-NODAL_FIELDS = ("u_r", "u_z", "p")
-#: the grid and bookkeeping arrays of each npz, kept at their own dtype
-GRID_ARRAYS = ("r_nodes", "z_nodes", "region", "active", "day", "ifs")
+#: the nodal fields of the 2D (u_r, u_z, p) and the 3D model (u_x, u_y, u_z, p)
+NODAL_FIELDS = ("u_r", "u_x", "u_y", "u_z", "p")
+#: the grid and bookkeeping arrays of each npz, kept at their own dtype (the node
+#: coordinates: r_nodes, z_nodes in 2D; x_nodes, y_nodes, z_nodes in 3D)
+GRID_ARRAYS = ("r_nodes", "x_nodes", "y_nodes", "z_nodes", "region", "active", "day", "ifs")
 PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
 #: unit of every saved array (npz key, vtu array name); "-" = dimensionless
 FIELD_UNITS = {
-    "r_nodes": "mm", "z_nodes": "mm", "region": "region code (tcallus.healing.geometry)",
+    "r_nodes": "mm", "x_nodes": "mm", "y_nodes": "mm", "z_nodes": "mm", "region": "region code (tcallus.healing.geometry)",
     "active": "bool", "day": "day", "ifs": "-",
     "cells": "n_max (cell density / cells.n_max)", "E": "MPa", "nu": "-",
     "permeability_mm4": "mm^4/(N s)", "porosity": "-", "stimulus": "-",
@@ -55,7 +57,7 @@ FIELD_UNITS = {
     "octahedral_shear_strain": "-", "darcy_flux_um_s": "um/s",
     "interstitial_velocity_um_s": "um/s", "fluid_velocity_um_s": "um/s",
     "pore_pressure_mpa": "MPa", "hydrostatic_stress_mpa": "MPa",
-    "u_r": "mm", "u_z": "mm", "p": "MPa", "displacement": "mm",
+    "u_r": "mm", "u_x": "mm", "u_y": "mm", "u_z": "mm", "p": "MPa", "displacement": "mm",
 }
 
 
@@ -213,8 +215,8 @@ class FieldWriter:
         g = sim.grid
         data = {k: _stored(v, self.dtype) for k, v in result.fields.items()}
         if fields:
-            arrays = {"r_nodes": g.r_nodes, "z_nodes": g.z_nodes, "region": sim.region,
-                      "active": g.active, "day": np.array(result.day), "ifs": np.array(result.ifs)}
+            arrays = {**g.coordinate_arrays(), "region": sim.region, "active": g.active,
+                      "day": np.array(result.day), "ifs": np.array(result.ifs)}
             arrays.update(data)
             arrays["units"] = np.array(json.dumps({k: field_unit(k) for k in arrays}))
             buf = io.BytesIO()
@@ -232,14 +234,13 @@ def _stored(value, dtype) -> np.ndarray:
 
 
 def write_vtu(path: Path, grid, region, fields: dict) -> None:
-    """Active elements as VTK quads (r -> x, z -> y) with cell and point data
-    (floats in the dtype of ``fields``; units: :data:`FIELD_UNITS`)."""
+    """Active elements as VTK cells (2D: quads, r -> x, z -> y; 3D: hexahedra) with cell
+    and point data (floats in the dtype of ``fields``; units: :data:`FIELD_UNITS`) and
+    the displacement vector."""
     import meshio
 
-    R, Z = grid.node_coords()
-    pts = np.stack([R.ravel(), Z.ravel(), np.zeros(R.size)], axis=1)
+    pts, kind, cells = grid.vtk_cells()
     act = grid.active.ravel()
-    cells = grid.element_nodes()[act]
     cell_data = {"region": [np.asarray(region).ravel()[act].astype(np.int32)]}
     point_data = {}
     for k, v in fields.items():
@@ -248,9 +249,11 @@ def write_vtu(path: Path, grid, region, fields: dict) -> None:
             point_data[k] = v.ravel()
         elif v.size == grid.n_elements:
             cell_data[k] = [v.ravel()[act]]
-    u_r, u_z = (np.asarray(fields[k]).ravel() for k in ("u_r", "u_z"))
-    point_data["displacement"] = np.stack([u_r, u_z, np.zeros_like(u_r)], axis=1)
-    mesh = meshio.Mesh(pts, [("quad", cells)], point_data=point_data, cell_data=cell_data)
+    comps = [k for k in ("u_r", "u_x", "u_y", "u_z") if k in point_data]
+    vec = [point_data[k] for k in comps]
+    vec += [np.zeros_like(vec[0])] * (3 - len(vec))
+    point_data["displacement"] = np.stack(vec, axis=1)
+    mesh = meshio.Mesh(pts, [(kind, cells)], point_data=point_data, cell_data=cell_data)
     tmp = Path(path).with_name("." + Path(path).name + ".tmp")  # never matches day_*.vtu
     try:
         meshio.write(tmp, mesh, file_format="vtu")

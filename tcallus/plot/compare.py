@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 
 from ..io.writers import read_history, summarise
 from . import figures
-from .replot import choose_map_days, fractions_of, load_day, saved_days
+from .replot import choose_map_days, fractions_of, load_day, saved_days, section
 
 #: config sections that never label a run (where and how it was written)
 IGNORED_SECTIONS = ("output", "runtime")
@@ -188,7 +188,7 @@ def plot_map_grid(folders: Sequence[Path], labels: Sequence[str], days: Sequence
                 ax.text(0.5, 0.5, f"day {day}\nnot saved", ha="center", va="center",
                         transform=ax.transAxes, fontsize=8)
                 continue
-            z = load_day(folder, day)
+            z = section(load_day(folder, day))  # 3D runs: the x-z section
             figures.draw_tissue_map(ax, z["r_nodes"], z["z_nodes"], z["region"], fractions_of(z),
                                     title=f"day {day}" if i == 0 else None)
             if z_max:

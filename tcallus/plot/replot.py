@@ -29,6 +29,21 @@ def load_day(folder: Path, day: int) -> dict:
         return {k: z[k] for k in z.files}
 
 
+def section(day: dict) -> dict:
+    """The fields of a saved day as the tissue maps draw them, on (r, z): a 2D day as
+    saved; a 3D day (``x_nodes`` saved) on its x-z section, the first voxel layer y = 0+
+    (r -> x), so 2D and 3D maps read alike."""
+    if "x_nodes" not in day:
+        return day
+    out = {"r_nodes": day["x_nodes"], "z_nodes": day["z_nodes"]}
+    for k, v in day.items():
+        if k not in out and np.ndim(v) == 3:
+            out[k] = v[:, 0, :]
+        elif k not in out and k not in ("x_nodes", "y_nodes"):
+            out[k] = v
+    return out
+
+
 def choose_map_days(saved, wanted=None, max_maps: int | None = None) -> list[int]:
     """The days of a run's tissue maps, the one rule of ``tcallus plot``, ``compare`` and
     ``reproduce``: the ``wanted`` days (e.g. ``output.map_days``) among the ``saved``
@@ -91,17 +106,18 @@ def replot(folder: Path, map_days=None, max_maps: int = 8, title: str | None = N
     if map_days is None:  # the run's output.map_days, all of them; without: max_maps days
         wanted = settings["map_days"]
         map_days = choose_map_days(days, wanted, None if wanted is not None else max_maps)
-    grid = load_day(folder, days[-1])
+    grid = section(load_day(folder, days[-1]))
     if z_max is None and settings["z_max"]:
         z_max = min(float(grid["z_nodes"][-1]), settings["z_max"])
-    maps = [(d, fractions_of(load_day(folder, d))) for d in map_days]
+    maps = [(d, fractions_of(section(load_day(folder, d)))) for d in map_days]
     fig_dir = folder / "figures"
     out = [figures.plot_tissue_maps(maps, grid["r_nodes"], grid["z_nodes"], grid["region"],
                                     fig_dir / "tissue_maps.png",
                                     title=f"Tissue maps: {title}", z_max=z_max)]
     if animation:
         out.append(figures.animate_tissue_maps(
-            days, lambda d: fractions_of(load_day(folder, d)), grid["r_nodes"], grid["z_nodes"],
+            days, lambda d: fractions_of(section(load_day(folder, d))), grid["r_nodes"],
+            grid["z_nodes"],
             grid["region"], fig_dir / "tissue_maps.gif", title=title, z_max=z_max))
     out.append(figures.plot_ifs({title: ([r["day"] for r in rows], [r["ifs"] for r in rows])},
                                 fig_dir / "ifs.png"))

@@ -96,8 +96,9 @@ class ElementMaterials:
                 raise ValueError(f"material.{name} = {float(x[k])!r} at element {k}: must be {rng}")
 
 
-class _Scatter:
-    """Precomputed COO -> CSR summation for a fixed element-to-dof map."""
+class ElementScatter:
+    """Precomputed COO -> CSR summation for a fixed element-to-dof map (rows and columns
+    of every element entry, -1 for a prescribed unknown: left out)."""
 
     def __init__(self, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
         keep = (rows >= 0) & (cols >= 0)
@@ -127,6 +128,8 @@ class _Scatter:
             self._plan = GatherPlan.build(self.slot, self.keep, self.nnz)
         return self._plan
 
+
+_Scatter = ElementScatter
 
 #: slots with at most this many contributions are summed by the gather kernels; the
 #: few longer ones (a rigid platen's tied dof) by np.bincount: under Taichi's fast math

@@ -304,6 +304,17 @@ class PoroelasticModel:
         return self.formulation.stimuli(x, velocity)
 
     # convenience ------------------------------------------------------------
+    #: the names of :meth:`nodal_fields`
+    nodal_names = ("u_r", "u_z", "p")
+
+    @property
+    def n_unknowns(self) -> int:
+        return int(self.system.n)
+
+    def nodal_fields(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """{u_r, u_z (mm), p (MPa)} as (nr+1, nz+1) arrays (:meth:`nodal`)."""
+        return dict(zip(self.nodal_names, self.nodal(x)))
+
     def nodal(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nodal (u_r, u_z, p) as (nr+1, nz+1) arrays (mm, mm, MPa)."""
         shp = (self.grid.nr + 1, self.grid.nz + 1)

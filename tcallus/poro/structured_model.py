@@ -66,10 +66,25 @@ class StructuredPoroModel:
             raise ValueError(f"stab_factor={stab_factor} must be >= 0")
         self.grid = grid
         self.bc = bc
-        ne = grid.n_elements
+        self._set_materials(E, nu, perm, alpha, storage)
+        self.stab_factor = float(stab_factor)
+        if solver is None:
+            from ..linsolve.direct.solver import DirectSolver
+
+            solver = DirectSolver()  # multifrontal on the grid's 3D nested dissection
+        self.solver = solver
+        self.version = 0
+        self._scatter = None
+        self._prepared = None
+        self._dofs()
+        self._assemble()
+
+    def _set_materials(self, E, nu, perm, alpha, storage) -> None:
+        ne = self.grid.n_elements
 
         def per_element(v, name):
-            a = np.broadcast_to(np.asarray(v, dtype=float), (ne,)).copy()
+            a = np.broadcast_to(np.asarray(v, dtype=float).ravel() if np.ndim(v) else
+                                np.asarray(v, dtype=float), (ne,)).copy()
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"StructuredPoroModel: {name} has non-finite values")
             return a
@@ -77,14 +92,6 @@ class StructuredPoroModel:
         self.E, self.nu = per_element(E, "E"), per_element(nu, "nu")
         self.perm, self.alpha = per_element(perm, "perm"), per_element(alpha, "alpha")
         self.storage = per_element(storage, "storage")
-        self.stab_factor = float(stab_factor)
-        if solver is None:
-            from ..linsolve.direct.solver import DirectSolver
-
-            solver = DirectSolver()  # multifrontal on the grid's 3D nested dissection
-        self.solver = solver
-        self._assemble()
-        self._dofs()
 
     # assembly ---------------------------------------------------------------
     def element_matrices(self) -> dict[str, np.ndarray]:
@@ -107,22 +114,59 @@ class StructuredPoroModel:
         return out
 
     def _assemble(self) -> None:
-        g = self.grid
-        nn = g.n_nodes
+        """The free blocks Kf, Qf, Hf, Lf, Mf from the element matrices, through scatter
+        plans made once per model (a new set of materials costs one element kernel and
+        five bincounts)."""
         mats = self.element_matrices()
         self._element_mats = mats
+        act = self.grid.active.ravel()
+        if self._scatter is None:
+            from .assembly import ElementScatter
+
+            ed = self._element_dofs  # [u | p] numbering, -1 prescribed
+            ud, pd = ed[:, :24], np.where(ed[:, 24:] >= 0, ed[:, 24:] - self.n_u, -1)
+            nu, npr = self.n_u, self.n_p
+
+            def plan(rows, cols, shape):
+                return ElementScatter(np.repeat(rows, cols.shape[1], axis=1).ravel(),
+                                      np.tile(cols, (1, rows.shape[1])).ravel(), shape)
+
+            self._scatter = {"K": plan(ud, ud, (nu, nu)), "Q": plan(ud, pd, (nu, npr)),
+                             "P": plan(pd, pd, (npr, npr))}
+        sc = self._scatter
+        self.Kf = sc["K"].build(mats["Ke"][act])
+        self.Qf = sc["Q"].build(mats["Qe"][act])
+        self.Hf, self.Lf, self.Mf = (sc["P"].build(mats[k][act]) for k in ("He", "Le", "Me"))
+        self._LM = (self.Lf + self.Mf).tocsr()  # the pressure history term of every step
+        self.version += 1
+
+    def _full(self, name: str) -> sp.csr_matrix:
+        """A block over every node's unknowns, prescribed ones included (K, Q: 3 per node;
+        H, L, M: 1), from the element matrices: for verification (patch tests)."""
+        g = self.grid
+        nn = g.n_nodes
         act = g.active.ravel()
-        en = g.element_nodes()[act]                           # (ne_a, 8)
-        udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)  # (ne_a, 24)
+        en = g.element_nodes()[act]
+        udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)
+        rows, cols = {"K": (udof, udof), "Q": (udof, en)}.get(name, (en, en))
+        shape = (3 * nn if rows is udof else nn, 3 * nn if cols is udof else nn)
+        Me = self._element_mats[name + "e"][act]
+        r = np.repeat(rows, cols.shape[1], axis=1).ravel()
+        c = np.tile(cols, (1, rows.shape[1])).ravel()
+        return sp.csr_matrix((Me.ravel(), (r, c)), shape=shape)
 
-        def glob(Me, rows, cols, shape):
-            r = np.repeat(rows, cols.shape[1], axis=1).ravel()
-            c = np.tile(cols, (1, rows.shape[1])).ravel()
-            return sp.csr_matrix((Me[act].ravel(), (r, c)), shape=shape)
+    K = property(lambda self: self._full("K"), doc="the whole stiffness (3 n_nodes)^2, N/mm")
+    Q = property(lambda self: self._full("Q"), doc="the whole coupling (3 n_nodes x n_nodes)")
+    H = property(lambda self: self._full("H"), doc="the whole permeability block")
+    L = property(lambda self: self._full("L"), doc="the whole stabilisation block")
+    M = property(lambda self: self._full("M"), doc="the whole storage block")
 
-        self.K = glob(mats["Ke"], udof, udof, (3 * nn, 3 * nn))
-        self.Q = glob(mats["Qe"], udof, en, (3 * nn, nn))
-        self.H, self.L, self.M = (glob(mats[k], en, en, (nn, nn)) for k in ("He", "Le", "Me"))
+    def set_materials(self, *, E, nu, perm, alpha=None, storage=None) -> None:
+        """New element materials (as the constructor's; ``alpha``, ``storage`` None: kept);
+        the step systems that follow carry a new ``version``, so a solver sets up again."""
+        self._set_materials(E, nu, perm, self.alpha if alpha is None else alpha,
+                            self.storage if storage is None else storage)
+        self._assemble()
 
     def _dofs(self) -> None:
         g = self.grid
@@ -154,10 +198,6 @@ class StructuredPoroModel:
                 np.add.at(F, 3 * faces.ravel() + int(comp), v * share)
         self.unit_load = F[self.u_index]
         ui, pi = self.u_index, self.p_index
-        self.Kf = self.K[ui][:, ui].tocsr()
-        self.Qf = self.Q[ui][:, pi].tocsr()
-        self.Hf, self.Lf, self.Mf = (A[pi][:, pi].tocsr() for A in (self.H, self.L, self.M))
-        self._LM = (self.Lf + self.Mf).tocsr()  # the pressure history term of every step
         # the node grid behind the unknowns, for the direct solver's nested dissection:
         # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
         node_dofs = np.full((g.n_nodes, 4), -1, dtype=np.int64)
@@ -186,7 +226,7 @@ class StructuredPoroModel:
         C = (dt * self.Hf + self._LM).tocsr()
         return StepSystem(K=self.Kf, Q=self.Qf, C=C, hints=self.hints,
                           schur_mass=self.schur_mass, structure=("structured", id(self)),
-                          dt=dt, elements=lambda: self.element_blocks(dt),
+                          version=self.version, dt=dt, elements=lambda: self.element_blocks(dt),
                           operator=lambda: self.step_operator(dt))
 
     def step_operator(self, dt: float):
@@ -247,13 +287,20 @@ class StructuredPoroModel:
             dt = float(t) - t_prev
             if not dt > 0:
                 raise ValueError(f"StructuredPoroModel.run: times must increase (dt = {dt})")
-            self.solver.prepare(self.step_system(dt))
+            ready = self._prepared  # (solver, version, dt) of the last set-up
+            if (ready is None or ready[0] is not self.solver or ready[1] != self.version
+                    or abs(ready[2] - dt) > 1e-12 * dt):
+                # one set-up per solver, materials and step length (equal steps of a ramp
+                # differ by round-off)
+                self.solver.prepare(self.step_system(dt))
+                self._prepared = (self.solver, self.version, dt)
             u, p = x[:self.n_u], x[self.n_u:]
             rhs = np.concatenate([float(f) * self.unit_load,
                                   -(self.Qf.T @ u) - self._LM @ p])
             x = self.solver.solve(rhs)
             out.append(record(float(t), x) if record else x.copy())
             t_prev = float(t)
+        self.last_state = x
         return out
 
     def stimuli(self, x: np.ndarray, porosity=0.8, velocity: str = "interstitial") -> dict:

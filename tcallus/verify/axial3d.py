@@ -62,7 +62,7 @@ def day0_ifs(h: float, config=None, solver=None, return_state: bool = False) -> 
     x = model.run(times, forces / float(lo.peak_force))[-1]
     solve_s = time.perf_counter() - t0
     u, _ = model.nodal(x)
-    ifs3 = m3.interfragmentary_strain(u)
+    ifs3 = -m3.interfragmentary_strain(u[:, 2])  # compression positive
     # the gap's volume-weighted means of the two stimuli, 3D against the 2D history row's
     st3 = model.stimuli(x, porosity=poro)
     vol = np.prod(np.meshgrid(*m3.grid.spacing(), indexing="ij"), axis=0).ravel()

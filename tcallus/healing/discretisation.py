@@ -1,0 +1,85 @@
+"""The callus model of each dimension (``model.dimension``): its geometry and its mechanics.
+
+The daily loop (:class:`~tcallus.healing.simulation.HealingSimulation`) takes both from
+:data:`DIMENSIONS` and never asks which dimension it runs: a geometry has the region
+codes, the cell domain and origins, the probes and the grid (element volumes and
+centres, ``axis_names``); a mechanics has ``set_materials``, ``run`` (a
+:class:`~tcallus.poro.ramp.RampResult`), ``stimuli``, ``nodal_fields``, ``nodal_names``
+and ``n_unknowns``.
+
+* 2: the paper's axisymmetric quarter model (:func:`tcallus.healing.geometry.build_callus_model`,
+  :class:`tcallus.poro.ramp.PoroelasticModel`, small or large strain);
+* 3: the same callus voxelised (:func:`tcallus.healing.geometry3d.build_callus_model_3d`,
+  :class:`tcallus.healing.voxel_mechanics.VoxelMechanics`, small strain).
+"""
+from __future__ import annotations
+
+from types import MappingProxyType
+
+from ..linsolve.registry import solver_from_config
+from . import geometry as geo
+
+
+class Axisymmetric:
+    """model.dimension = 2."""
+
+    @staticmethod
+    def geometry(config):
+        m, g = config.model, config.geometry
+        return geo.build_callus_model(
+            geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
+            far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
+
+    @staticmethod
+    def mechanics(config, geometry, materials):
+        from ..poro.dofs import BoundaryConditions
+        from ..poro.ramp import PoroelasticModel
+
+        L = config.loading
+        bc = BoundaryConditions(fix_ur=geometry.axis_nodes, fix_uz=geometry.symmetry_nodes,
+                                drained=geometry.drained_nodes, load_mode=L.load_mode,
+                                load_nodes=geometry.load_nodes, load_faces=geometry.load_faces,
+                                platen_stiffness=platen_stiffness(config))
+        kinematics = {}
+        if config.mechanics.kinematics == "large":
+            from ..poro.large_strain import model_options
+
+            kinematics = model_options(config.mechanics)
+        poro = PoroelasticModel(geometry.grid, bc, materials,
+                                solver=solver_from_config(config.solver),
+                                stab_factor=config.solver.stabilisation, **kinematics)
+        if hasattr(poro.formulation, "element_label"):  # failures name the region
+            regions = geometry.region.ravel()
+            poro.formulation.element_label = (
+                lambda e: geo.REGION_NAMES.get(int(regions[e]), "?").replace("_", " "))
+        return poro
+
+
+class Voxel:
+    """model.dimension = 3."""
+
+    @staticmethod
+    def geometry(config):
+        from .geometry3d import build_callus_model_3d
+
+        m = config.model
+        return build_callus_model_3d(geo.CallusDimensions(**config.geometry_dims_dict()),
+                                     m.voxel_size, far_field_factor=m.far_field_factor,
+                                     drained=tuple(config.geometry.drained_faces))
+
+    @staticmethod
+    def mechanics(config, geometry, materials):
+        from .voxel_mechanics import VoxelMechanics
+
+        return VoxelMechanics(geometry, materials, solver=solver_from_config(config.solver),
+                              stab_factor=config.solver.stabilisation)
+
+
+#: model.dimension -> the builders of its geometry and mechanics
+DIMENSIONS = MappingProxyType({2: Axisymmetric, 3: Voxel})
+
+
+def platen_stiffness(config) -> float:
+    """The fixator on the half model's loaded end (N/mm): pin to pin it spans twice the
+    end's displacement, so k_f x IFM = 2 k_f x u_end."""
+    return 2.0 * float(config.loading.fixator_axial_stiffness)

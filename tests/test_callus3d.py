@@ -1,0 +1,205 @@
+"""The 3D healing loop (model.dimension = 3): the voxel callus's cell origins and probes,
+the configuration's refusals, the loop against the verified day 0, the re-assembly
+against a fresh model, bridging on voxels, the run folder (hexahedra, resume)."""
+import json
+
+import numpy as np
+import pytest
+
+from tcallus.config import Config, ConfigError, apply_preset
+from tcallus.healing import geometry as geo
+from tcallus.healing.geometry3d import _neighbour, build_callus_model_3d
+from tcallus.healing.measures import bridged
+
+H = 2.0  # mm: the coarsest voxel size with every region and origin
+
+
+def cfg3d(**keys):
+    return Config.default().replace(**{"model.dimension": 3, "mechanics.kinematics": "small",
+                                       "model.voxel_size": H, **keys})
+
+
+@pytest.fixture(scope="module")
+def model3d():
+    return build_callus_model_3d(geo.CallusDimensions(), H)
+
+
+# geometry ------------------------------------------------------------------------------
+def test_origins_are_the_layers_they_name(model3d):
+    m = model3d
+    reg, o = m.region, m.origin_masks
+    ext, cortex, void = reg == geo.EXTERNAL_CALLUS, reg == geo.CORTEX, reg == geo.VOID
+    assert all(o[k].any() for k in ("soft_tissue", "periosteum", "marrow"))
+    assert not (o["soft_tissue"] & ~ext).any() and not (o["periosteum"] & ~ext).any()
+    assert not (o["marrow"] & (reg != geo.MARROW)).any()
+    # every soft-tissue voxel touches the void (or the grid's outer face); none inside does
+    touches = np.zeros_like(void)
+    for ax in range(3):
+        touches |= _neighbour(void, ax, +1, outside=True)
+    np.testing.assert_array_equal(o["soft_tissue"], ext & touches)
+    # periosteum: next to the cortex, above the gap; marrow: on the internal callus
+    zc = m.grid.element_centres()[2]
+    assert (zc[o["periosteum"]] > m.dims.gap / 2).all()
+    below = np.zeros_like(void)
+    below[:, :, 1:] = reg[:, :, :-1] == geo.INTERNAL_CALLUS
+    np.testing.assert_array_equal(o["marrow"], (reg == geo.MARROW) & below)
+    np.testing.assert_array_equal(o["all"], o["soft_tissue"] | o["periosteum"] | o["marrow"])
+    np.testing.assert_array_equal(m.cell_domain, np.isin(reg, geo.CELL_REGIONS))
+    assert not (cortex & m.cell_domain).any()
+
+
+def test_probes_sit_in_their_regions(model3d):
+    want = {"external_callus": geo.EXTERNAL_CALLUS, "gap": geo.GAP,
+            "medullary": geo.INTERNAL_CALLUS}
+    for name, e in model3d.probes.items():
+        i, j, k = np.unravel_index(e, model3d.region.shape)
+        assert j == 0  # the x-z section
+        assert model3d.region[i, j, k] == want[name], name
+
+
+def test_drained_faces_by_name():
+    m = build_callus_model_3d(geo.CallusDimensions(), H, drained=("cortex_end",))
+    np.testing.assert_array_equal(m.drained_nodes, m.surface_nodes["cortex_end"])
+    assert m.surface_nodes["callus_surface"].any() and m.surface_nodes["periosteal_surface"].any()
+    with pytest.raises(Exception, match="geometry.drained_faces: unknown face 'nope'"):
+        build_callus_model_3d(geo.CallusDimensions(), H, drained=("nope",))
+
+
+def test_bridging_on_voxels(model3d):
+    """A bony column from the cortex's end to the fracture plane bridges; cut at one
+    layer, it does not (6-connected labels in 3D)."""
+    reg = model3d.region
+    regulated = np.isin(reg, geo.CALLUS_REGIONS)
+    bone = np.zeros(reg.shape)
+    gap = reg == geo.GAP
+    i, j = np.argwhere(gap[:, :, 0])[0]
+    bone[i, j, :] = gap[i, j, :]  # the gap column under a cortex voxel
+    assert reg[i, j, gap[i, j].sum()] == geo.CORTEX
+    fr = {"immature_bone": bone, "mature_bone": np.zeros_like(bone)}
+    assert bridged(fr, regulated, reg)
+    bone[i, j, 1] = 0.0
+    assert not bridged(fr, regulated, reg)
+
+
+# configuration -------------------------------------------------------------------------
+@pytest.mark.parametrize("keys, match", [
+    ({"model.dimension": 3}, r"mechanics.kinematics = 'large' with model.dimension = 3"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "cells.model": "lineages"},
+     r"cells.model = 'lineages' with model.dimension = 3"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "solver.name": "mg-gmres"},
+     r"solver.name = 'mg-gmres' with model.dimension = 3; allowed in 3D: auto, direct"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "model.level": 1},
+     r"model.level = 1 is a key of the 2D model"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "cells.moving_origin": True},
+     r"cells.moving_origin = True with model.dimension = 3"),
+    ({"model.voxel_size": 0.5}, r"model.voxel_size = 0.5 is a key of the 3D model"),
+    ({"model.dimension": 4}, r"model.dimension"),
+])
+def test_refusals_name_the_key(keys, match):
+    with pytest.raises(ConfigError, match=match):
+        Config.default().replace(**keys)
+
+
+def test_preset_axial_3d():
+    c = apply_preset(Config.default(), "axial-3d")
+    assert c.model.dimension == 3 and c.mechanics.kinematics == "small"
+
+
+# the loop --------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def sim3d():
+    from tcallus.healing.simulation import HealingSimulation
+
+    return HealingSimulation(cfg3d())
+
+
+def test_day0_is_the_verified_day0(sim3d):
+    """The loop's day 0 equals tcallus.verify.axial3d (built separately: region materials,
+    its own boundary conditions) and lies within 6 % of the 2D model at 2 mm."""
+    from tcallus.verify.axial3d import day0_ifs
+
+    state = sim3d.initial_state()
+    r = sim3d.advance(state)
+    ref = day0_ifs(H)
+    assert r.ifs == pytest.approx(ref["ifs_3d"], rel=1e-9)
+    assert abs(r.ifs / ref["ifs_2d"] - 1) < 0.06
+    assert r.fields["u_z"].shape == (sim3d.grid.n_nodes,)
+    assert r.fields["octahedral_shear_strain"].shape == sim3d.region.shape
+    from tcallus.healing.stimuli import AXISYMMETRIC_ONLY, UNITS
+
+    assert set(UNITS) - set(AXISYMMETRIC_ONLY) <= set(r.fields)  # every 3D stimulus
+
+
+def test_days_heal_and_cells_stay_bounded(sim3d):
+    state = sim3d.initial_state()
+    ifs = [sim3d.advance(state).ifs for _ in range(4)]
+    assert all(b < a for a, b in zip(ifs, ifs[1:]))  # the callus stiffens (soft to bone)
+    n = state.arrays["cells"]
+    assert n.min() >= 0 and n.max() <= 1.0 + 1e-12
+    src = sim3d.cells.source
+    np.testing.assert_array_equal(n[src], 1.0)
+
+
+def test_reassembly_equals_a_fresh_model(sim3d):
+    """set_materials through the scatter plans gives the blocks of a model built anew."""
+    from tcallus.poro.structured_model import StructuredPoroModel
+
+    mech = sim3d.poro
+    model = mech.model
+    rng = np.random.default_rng(3)
+    E = rng.uniform(0.5, 2e4, model.grid.n_elements)
+    nu = rng.uniform(0.1, 0.45, model.grid.n_elements)
+    k = rng.uniform(1e-3, 1.0, model.grid.n_elements)
+    model.set_materials(E=E, nu=nu, perm=k)
+    fresh = StructuredPoroModel(model.grid, mech.bc, E=E, nu=nu, perm=k,
+                                stab_factor=model.stab_factor)
+    for name in ("Kf", "Qf", "Hf", "Lf", "Mf"):
+        a, b = getattr(model, name), getattr(fresh, name)
+        assert abs(a - b).max() <= 1e-12 * abs(b).max(), name
+        np.testing.assert_array_equal(a.indptr, getattr(model, name).indptr)
+
+
+def test_run_folder_hexahedra_and_resume(tmp_path):
+    """A 3D run folder: hexahedra in the vtu, x/y/z nodes in the npz, the x-z section in
+    the figures; two days then a resume to three equal three days straight."""
+    import meshio
+
+    from tcallus.io.run_folder import run_to_folder
+
+    straight = run_to_folder(cfg3d(**{"model.max_days": 3}), tmp_path / "a", quiet=True)
+    assert straight.summary["status"] == "finished"
+    mesh = meshio.read(tmp_path / "a" / "vtk" / "day_0003.vtu")
+    assert mesh.cells[0].type == "hexahedron"
+    pts = mesh.points[mesh.cells[0].data[0]]
+    d = pts - pts[0]  # VTK order: the bottom face counter-clockwise, then the top
+    assert (d[1, 0] > 0 and d[2, 0] > 0 and d[2, 1] > 0 and d[3, 1] > 0 and d[3, 0] == 0
+            and (d[4:, 2] > 0).all())
+    assert "displacement" in mesh.point_data and "u_y" in mesh.point_data
+    with np.load(tmp_path / "a" / "fields" / "day_0003.npz") as z:
+        assert {"x_nodes", "y_nodes", "z_nodes"} <= set(z.files)
+        units = json.loads(str(z["units"]))
+        assert units["u_x"] == "mm" and units["x_nodes"] == "mm"
+    assert (tmp_path / "a" / "figures" / "tissue_maps.png").exists()
+    run_to_folder(cfg3d(**{"model.max_days": 1}), tmp_path / "b", quiet=True)
+    resumed = run_to_folder(cfg3d(**{"model.max_days": 3}), tmp_path / "b", quiet=True,
+                            resume=True, allow_config_change=True)
+    a = (tmp_path / "a" / "history.csv").read_text().splitlines()
+    b = (tmp_path / "b" / "history.csv").read_text().splitlines()
+    cols = a[0].split(",")
+    keep = [i for i, c in enumerate(cols) if not c.startswith("seconds")]
+    assert [[r.split(",")[i] for i in keep] for r in a] == \
+        [[r.split(",")[i] for i in keep] for r in b]
+    assert resumed.summary["days_run"] == 3
+
+
+def test_preflight_refuses_a_voxel_size_beyond_memory(sim3d):
+    """The prediction bounds the unknowns of the model it predicts; a voxel size whose
+    direct factor cannot fit stops before day 0 naming the key."""
+    from tcallus.errors import InputError
+    from tcallus.io.preflight import check_run, predict
+
+    p = predict(cfg3d())
+    assert sim3d.poro.n_unknowns <= p.unknowns <= 1.2 * sim3d.poro.n_unknowns
+    with pytest.raises(InputError, match=r"model.voxel_size = 0.25 mm \(model.dimension = 3\)"
+                                         r".*direct solver would need"):
+        check_run(cfg3d(**{"model.voxel_size": 0.25, "solver.name": "direct"}))
