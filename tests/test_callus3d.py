@@ -53,7 +53,7 @@ def test_probes_sit_in_their_regions(model3d):
             "medullary": geo.INTERNAL_CALLUS}
     for name, e in model3d.probes.items():
         i, j, k = np.unravel_index(e, model3d.region.shape)
-        assert j == 0  # the x-z section
+        assert i == 0  # the y-z section x = 0+
         assert model3d.region[i, j, k] == want[name], name
 
 
@@ -203,3 +203,93 @@ def test_preflight_refuses_a_voxel_size_beyond_memory(sim3d):
     with pytest.raises(InputError, match=r"model.voxel_size = 0.25 mm \(model.dimension = 3\)"
                                          r".*direct solver would need"):
         check_run(cfg3d(**{"model.voxel_size": 0.25, "solver.name": "direct"}))
+
+
+# the load cases ------------------------------------------------------------------------
+@pytest.mark.parametrize("case, key", [("axial", "ifs"), ("bending", "bending_rad"),
+                                       ("torsion", "torsion_rad")])
+def test_reduced_models_equal_the_full_length(case, key):
+    """The quarter, the half and the antisymmetric full section on z >= 0 against both
+    fragments on the full length with the far cortex end held (tcallus.verify.loads3d):
+    equal to 1e-5 (measured 8e-7, 2e-8, 3e-10 at 2 mm)."""
+    from tcallus.verify.loads3d import reduced_vs_full_length
+
+    r = reduced_vs_full_length(H, case)
+    assert r["reduced"][key] == pytest.approx(r["full_length"][key], rel=1e-5)
+    assert abs(r["reduced"][key]) > 0.05
+
+
+@pytest.mark.parametrize("section, loads", [
+    ("quarter", {"force": 500.0}), ("half", {"force": 0.0, "bending_moment": 3.0}),
+    ("full", {"force": 0.0, "torque": 4.0})])
+def test_load_resultants_are_the_models_share(section, loads):
+    """The nodal forces of the cortex-end tractions sum to the model's share of the axial
+    force, of the moment about x and of the torque about z (N, N mm), to round-off."""
+    from tcallus.healing.voxel_mechanics import boundary_conditions
+
+    m = build_callus_model_3d(geo.CallusDimensions(), H, section=section)
+    bc = boundary_conditions(m, **{"force": 0.0, "bending_moment": 0.0, "torque": 0.0, **loads})
+    F = np.zeros((m.grid.n_nodes, 3))
+    for faces, area, comp, value in bc.face_tractions:
+        v = np.broadcast_to(np.asarray(value, float), (faces.shape[0],))
+        np.add.at(F[:, comp], faces.ravel(), np.repeat(v * area / 4, 4))
+    X = m.grid.node_coordinates()
+    share = {"quarter": 0.25, "half": 0.5, "full": 1.0}[section]
+    assert F[:, 2].sum() == pytest.approx(-share * loads.get("force", 0.0), abs=1e-9)
+    if section != "quarter":  # the quarter's axial force has a moment about x (y >= 0)
+        assert np.sum(X[:, 1] * F[:, 2]) == pytest.approx(
+            share * 1e3 * loads.get("bending_moment", 0.0), abs=1e-6)
+    assert np.sum(X[:, 0] * F[:, 1] - X[:, 1] * F[:, 0]) == pytest.approx(
+        1e3 * loads.get("torque", 0.0), abs=1e-6)
+
+
+def test_mirrored_sections_carry_the_axial_load_as_the_quarter():
+    """The half and the full cross-section under the axial force alone: the quarter's IFS
+    (the mirrored grids, origins and drained faces are the quarter's images)."""
+    from tcallus.healing.simulation import HealingSimulation
+    from tcallus.healing.voxel_mechanics import VoxelMechanics
+
+    sim = HealingSimulation(cfg3d())
+    ifs = [sim.advance(sim.initial_state()).ifs]
+    mats = sim._materials(sim.initial_state())
+    for section in ("half", "full"):
+        m = build_callus_model_3d(geo.CallusDimensions(), H, section=section)
+        quarter = sim.geometry
+        assert m.grid.n_active == quarter.grid.n_active * (2 if section == "half" else 4)
+        # the quarter's materials, mirrored onto the section (granulation in the callus)
+        from tcallus.poro.assembly import ElementMaterials
+
+        reg = m.region.ravel()
+        by = {int(c): np.ravel(mats.E)[quarter.region.ravel() == c][0] for c in np.unique(reg)}
+        E = np.array([by[int(c)] for c in reg])
+        nu, k, phi = (np.array([np.ravel(getattr(mats, a))[quarter.region.ravel() == c][0]
+                                for c in reg]) for a in ("nu", "perm", "porosity"))
+        mech = VoxelMechanics(m, ElementMaterials(E=E, nu=nu, perm=k, porosity=phi),
+                              solver=None, stab_factor=0.25, force=500.0)
+        res = mech.run(sim.times, sim.ramp_factors)
+        ifs.append(-m.interfragmentary_strain(mech.nodal_fields(res.x)["u_z"]))
+    assert ifs[1] == pytest.approx(ifs[0], rel=1e-9) and ifs[2] == pytest.approx(ifs[0], rel=1e-9)
+
+
+@pytest.mark.parametrize("keys, match", [
+    ({"loading.torque": 5.0}, r"loading.torque = 5 N m needs the 3D model"),
+    ({"loading.peak_force": 0.0}, r"loading.peak_force = 0: the axisymmetric model"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "loading.torque": 5.0},
+     r"loading.torque = 5 N m with loading.peak_force = 500 N .* full-length model"),
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "loading.peak_force": 0.0},
+     r"the model is unloaded"),
+])
+def test_load_case_refusals(keys, match):
+    with pytest.raises(ConfigError, match=match):
+        Config.default().replace(**keys)
+
+
+def test_torsion_day_reports_the_rotation_and_the_shear_ifs():
+    from tcallus.healing.simulation import HealingSimulation
+
+    sim = HealingSimulation(cfg3d(**{"loading.peak_force": 0.0, "loading.torque": 5.0}))
+    r = sim.advance(sim.initial_state())
+    assert sim.geometry.section == "full"
+    angle = np.radians(r.row["torsion_angle_deg"])
+    assert r.ifs == pytest.approx(angle * 12.0 / 10.0, rel=1e-12)  # r_mid / gap
+    assert abs(r.row["ifs_axial"]) < 1e-6 and r.ifs > 0.1

@@ -94,6 +94,10 @@ PRESETS: dict[str, dict[str, object]] = {
     "paper-all": {"model.origin": "all"},
     "paper-instant": {"model.origin": "instant"},
     "axial-3d": {"model.dimension": 3, "mechanics.kinematics": "small"},
+    "axial-bending-3d": {"model.dimension": 3, "mechanics.kinematics": "small",
+                         "loading.bending_moment": 2.0},
+    "torsion-3d": {"model.dimension": 3, "mechanics.kinematics": "small",
+                   "loading.peak_force": 0.0, "loading.torque": 5.0},
 }
 
 #: one-line description of each preset
@@ -105,6 +109,11 @@ PRESET_HELP: dict[str, str] = {
     "paper-instant": "cells everywhere from day 0, n = n_max (section 2.4)",
     "axial-3d": "the paper's 500 N on the callus voxelised in 3D (quarter model, 1 mm voxels, "
                 "small strain)",
+    "axial-bending-3d": "the paper's 500 N with 2 N m bending about x in 3D (half model; the "
+                        "moment is this project's choice: its edge strain is of the order of "
+                        "the axial one)",
+    "torsion-3d": "5 N m torsion alone in 3D (full cross-section; the torque is this "
+                  "project's choice, not a published load)",
 }
 
 

@@ -58,6 +58,31 @@ _NOT_IN_3D = (
 )
 
 
+def check_load_case(config) -> None:
+    """The loads the model of ``model.dimension`` can carry, one line naming the key."""
+    lo = config.loading
+    if config.model.dimension == 2:
+        for key in ("bending_moment", "torque"):
+            if getattr(lo, key) != 0.0:
+                raise ConfigError(f"loading.{key} = {getattr(lo, key):g} N m needs the 3D model "
+                                  "(model.dimension = 3): the axisymmetric model carries the "
+                                  "axial load only")
+        if lo.peak_force == 0.0:
+            raise ConfigError("loading.peak_force = 0: the axisymmetric model has no other "
+                              "load (allowed: > 0 N)")
+        return
+    if lo.torque != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
+        raise ConfigError(f"loading.torque = {lo.torque:g} N m with loading.peak_force = "
+                          f"{lo.peak_force:g} N and loading.bending_moment = "
+                          f"{lo.bending_moment:g} N m: torsion is antisymmetric about the "
+                          "fracture plane and axial load and bending symmetric, so together "
+                          "they need the full-length model, which is not built; set "
+                          "loading.peak_force = 0 and loading.bending_moment = 0 for torsion")
+    if lo.peak_force == 0.0 and lo.bending_moment == 0.0 and lo.torque == 0.0:
+        raise ConfigError("loading.peak_force = 0 with no loading.bending_moment or "
+                          "loading.torque: the model is unloaded")
+
+
 def check_3d(config) -> None:
     """The keys a 3D run (model.dimension = 3) refuses, one line naming each."""
     for key, bad, why in _NOT_IN_3D:
@@ -285,6 +310,8 @@ class ConfigBase(Section):
                                   "the fixator; use auto, direct, mg-gmres, schur-cg or "
                                   "taichi-ldlt")
         model = getattr(self, "model", None)
+        if model is not None and lo is not None:
+            check_load_case(self)
         if model is not None and getattr(model, "dimension", 2) == 3:
             check_3d(self)
         elif model is not None and model.voxel_size != 1.0:

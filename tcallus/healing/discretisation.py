@@ -54,6 +54,11 @@ class Axisymmetric:
                 lambda e: geo.REGION_NAMES.get(int(regions[e]), "?").replace("_", " "))
         return poro
 
+    @staticmethod
+    def run_day(poro, times, forces, factors):
+        """The day's ramp: the axial ``forces`` (N) at ``times`` (s)."""
+        return poro.run(times, forces)
+
 
 class Voxel:
     """model.dimension = 3."""
@@ -65,14 +70,31 @@ class Voxel:
         m = config.model
         return build_callus_model_3d(geo.CallusDimensions(**config.geometry_dims_dict()),
                                      m.voxel_size, far_field_factor=m.far_field_factor,
-                                     drained=tuple(config.geometry.drained_faces))
+                                     drained=tuple(config.geometry.drained_faces),
+                                     section=section_of(config.loading))
 
     @staticmethod
     def mechanics(config, geometry, materials):
         from .voxel_mechanics import VoxelMechanics
 
+        L = config.loading
         return VoxelMechanics(geometry, materials, solver=solver_from_config(config.solver),
-                              stab_factor=config.solver.stabilisation)
+                              stab_factor=config.solver.stabilisation, force=L.peak_force,
+                              bending_moment=L.bending_moment, torque=L.torque)
+
+    @staticmethod
+    def run_day(poro, times, forces, factors):
+        """The day's ramp: every configured load times ``factors`` at ``times`` (s)."""
+        return poro.run(times, factors)
+
+
+def section_of(loading) -> str:
+    """The 3D model's symmetry reduction for the load case (docs/model.md, "The callus in
+    3D"): the quarter x, y >= 0 for the axial force, the half x >= 0 with a bending
+    moment about x, the full cross-section for a torque (all z >= 0)."""
+    if loading.torque != 0.0:
+        return "full"
+    return "half" if loading.bending_moment != 0.0 else "quarter"
 
 
 #: model.dimension -> the builders of its geometry and mechanics

@@ -276,6 +276,10 @@ class CallusModel:
         u = np.asarray(u_z, dtype=float).reshape(self.grid.nr + 1, self.grid.nz + 1)
         return float(u[self.ifs_nodes].mean() / (0.5 * self.dims.gap))
 
+    def movements(self, nodal) -> dict:
+        """Interfragmentary movements beyond IFS: none (the axial load only)."""
+        return {}
+
     def figure_model(self) -> "CallusModel":
         """The model the regions figure draws (:func:`tcallus.plot.regions.plot_regions`)."""
         return self

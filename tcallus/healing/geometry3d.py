@@ -57,11 +57,53 @@ class CallusModel3D:
     probes: dict | None = None               # name -> flat voxel index
     probe_points: dict | None = None         # name -> (r, z) mm (on the x-z section)
     level: int = 0
+    ifs_weights: np.ndarray | None = None    # of ifs_nodes: the end's area shares (sum 1)
+    section: str = "quarter"                 # the cross-section (SECTIONS)
+    share: float = 0.25                      # of the full bone's load the model carries
 
     def interfragmentary_strain(self, u_z: np.ndarray) -> float:
         """Mean axial displacement of the fragment end over gap/2 (``u_z`` nodal, mm,
-        flat): signed as the 2D model's, negative in compression."""
-        return float(np.asarray(u_z).ravel()[self.ifs_nodes].mean() / (0.5 * self.dims.gap))
+        flat; the mean over the end's area, so every section gives the same): signed as
+        the 2D model's, negative in compression."""
+        return float(self.ifs_weights @ np.asarray(u_z).ravel()[self.ifs_nodes]
+                     / (0.5 * self.dims.gap))
+
+    def healing_strain(self, nodal: Mapping[str, np.ndarray]) -> float:
+        """The IFS the healing test reads: the axial IFS (compression positive); for the
+        full section (torsion) the interfragmentary shear strain, the relative rotation of
+        the fragment ends (rad) x the cortex's mid radius / the gap."""
+        if self.section == "full":
+            r_mid = 0.5 * (self.dims.cortex_inner_radius + self.dims.cortex_outer_radius)
+            angle = np.radians(abs(self.movements(nodal)["torsion_angle_deg"]))
+            return float(angle * r_mid / self.dims.gap)
+        return -self.interfragmentary_strain(nodal["u_z"])
+
+    def movements(self, nodal: Mapping[str, np.ndarray]) -> dict[str, float]:
+        """The interfragmentary movements beyond IFS (history columns) from the nodal
+        displacements ``nodal`` (u_x, u_y, u_z, mm), fitted on the fragment end as a rigid
+        motion (weighted by the end's area shares) and doubled (the other fragment is the mirror image): the half section's
+        relative rotation about x, ``bending_angle_deg``, and the axial movements at the
+        end's largest and smallest y, ``ifm_plus_y_mm`` / ``ifm_minus_y_mm`` (positive:
+        opening); the full section's relative rotation about z, ``torsion_angle_deg``, and
+        its axial IFS, ``ifs_axial`` (the history's ``ifs`` is then the shear strain,
+        :meth:`healing_strain`)."""
+        xyz = self.grid.node_coordinates()[self.ifs_nodes]
+        u = np.stack([np.asarray(nodal[k]).ravel()[self.ifs_nodes] for k in ("u_x", "u_y", "u_z")],
+                     axis=1)
+        x, y = xyz[:, 0], xyz[:, 1]
+        w = self.ifs_weights
+        out = {}
+        if self.section == "half":
+            A = np.stack([np.ones_like(y), y], axis=1) * np.sqrt(w)[:, None]
+            (_, slope), *_ = np.linalg.lstsq(A, u[:, 2] * np.sqrt(w), rcond=None)
+            out["bending_angle_deg"] = float(np.degrees(2.0 * slope))
+            out["ifm_plus_y_mm"] = float(2.0 * u[np.isclose(y, y.max()), 2].mean())
+            out["ifm_minus_y_mm"] = float(2.0 * u[np.isclose(y, y.min()), 2].mean())
+        if self.section == "full":
+            theta = np.sum(w * (x * u[:, 1] - y * u[:, 0])) / np.sum(w * (x ** 2 + y ** 2))
+            out["torsion_angle_deg"] = float(np.degrees(2.0 * theta))
+            out["ifs_axial"] = float(-(w @ u[:, 2]) / (0.5 * self.dims.gap))
+        return out
 
     def mask(self, *codes: int) -> np.ndarray:
         """Voxel mask of the union of the given region codes."""
@@ -87,43 +129,68 @@ def _neighbour(mask: np.ndarray, axis: int, step: int, outside: bool) -> np.ndar
     return out
 
 
+#: the symmetry reductions of the cross-section: name -> (x mirrored, y mirrored, the
+#: share of the full bone's load the model carries)
+SECTIONS = {"quarter": (False, False, 0.25), "half": (False, True, 0.5),
+            "full": (True, True, 1.0)}
+
+
+def _mirrored(axis: np.ndarray) -> np.ndarray:
+    return np.concatenate([-axis[:0:-1], axis])
+
+
 def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1.0, *,
                           far_field_factor: float = 2.0,
                           drained: Sequence[str] = geo.DEFAULT_DRAINED,
-                          probes: Mapping[str, tuple[float, float]] | None = None
-                          ) -> CallusModel3D:
-    """Voxelise the quarter callus with spacing ``h`` (mm) near the callus and
-    ``far_field_factor * h`` in z beyond it (as the 2D model's z axis); ``drained``:
+                          probes: Mapping[str, tuple[float, float]] | None = None,
+                          section: str = "quarter") -> CallusModel3D:
+    """Voxelise the callus with spacing ``h`` (mm) near the callus and ``far_field_factor
+    * h`` in z beyond it (as the 2D model's z axis), z >= 0; ``section``: the cross-section
+    of :data:`SECTIONS` (quarter x, y >= 0; half x >= 0; full); ``drained``:
     names of :data:`~tcallus.healing.geometry.DRAINABLE_FACES`; ``probes``: name -> (r, z)
-    mm (default: the paper's three points)."""
+    mm (default: the paper's three points), on the y-z section x = 0+ at y = r."""
     dims = geo.CallusDimensions() if dims is None else dims
     dims.validate()
     if not h > 0:
         raise InputError(f"model.voxel_size = {h!r} mm: must be > 0")
+    if section not in SECTIONS:
+        raise InputError(f"section = {section!r}; allowed: {', '.join(SECTIONS)}")
     for name in drained:
         if name not in geo.DRAINABLE_FACES:
             raise InputError(f"geometry.drained_faces: unknown face {name!r}; allowed: "
                              f"{', '.join(geo.DRAINABLE_FACES)}")
+    mirror_x, mirror_y, share = SECTIONS[section]
     xy = graded_axis([0.0, dims.cortex_inner_radius, dims.cortex_outer_radius,
                       dims.callus_outer_radius], h)
+    x = _mirrored(xy) if mirror_x else xy
+    y = _mirrored(xy) if mirror_y else xy
     z = geo._z_axis(dims, h, h * far_field_factor)
-    full = StructuredGrid((xy, xy, z))
+    full = StructuredGrid((x, y, z))
     X, Y, Z = full.element_centres()
     region = geo.classify(dims, np.hypot(X, Y), Z)
     for code in (geo.CORTEX, geo.MARROW, geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS):
         if not (region == code).any():
             raise InputError(f"grid too coarse: no {geo.REGION_NAMES[code]} voxel at "
                              f"model.voxel_size = {h:g} mm")
-    grid = StructuredGrid((xy, xy, z), region != geo.VOID)
+    grid = StructuredGrid((x, y, z), region != geo.VOID)
     cortex = region == geo.CORTEX
     void = region == geo.VOID
     ext = region == geo.EXTERNAL_CALLUS
     marrow = region == geo.MARROW
+    # beyond the grid: the void on its outer faces and on a mirrored axis's low face, a
+    # symmetry plane (not void) on x = 0, y = 0 of the reduced sections and on z = 0
+    low_outside = (mirror_x, mirror_y, False)
 
     def faces_nodes(elements: np.ndarray, axis: int, side: int) -> np.ndarray:
         out = np.zeros(grid.n_nodes, dtype=bool)
         out[grid.element_faces(elements, axis, side)[0].ravel()] = True
         return out
+
+    def exposed(mask: np.ndarray, axis: int, side: int) -> np.ndarray:
+        """Voxels of ``mask`` whose ``side`` face (0 low, 1 high) along ``axis`` is on
+        the void."""
+        return mask & _neighbour(void, axis, 1 if side else -1,
+                                 outside=True if side else low_outside[axis])
 
     top = np.zeros_like(cortex)
     top[:, :, -1] = True
@@ -131,11 +198,14 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                "callus_surface": np.zeros(grid.n_nodes, dtype=bool),
                "marrow_end": faces_nodes(top & marrow, 2, 1),
                "cortex_end": faces_nodes(top & cortex, 2, 1)}
-    for axis in (0, 1, 2):  # faces on the void or on the grid's outer faces
-        exposed = _neighbour(void, axis, +1, outside=True)
-        if axis < 2:
-            surface["periosteal_surface"] |= faces_nodes(cortex & exposed, axis, 1)
-        surface["callus_surface"] |= faces_nodes(ext & exposed, axis, 1)
+    soft = np.zeros_like(ext)
+    for axis in (0, 1, 2):
+        for side in (0, 1):
+            if axis < 2:
+                surface["periosteal_surface"] |= faces_nodes(exposed(cortex, axis, side),
+                                                             axis, side)
+            surface["callus_surface"] |= faces_nodes(exposed(ext, axis, side), axis, side)
+            soft |= exposed(ext, axis, side)
     drained_nodes = np.zeros(grid.n_nodes, dtype=bool)
     for name in drained:
         drained_nodes |= surface[name]
@@ -143,12 +213,18 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
     kg = int(np.searchsorted(z, dims.gap / 2 - 1e-9))  # the first cortex layer
     first = np.zeros_like(cortex)
     first[:, :, kg] = cortex[:, :, kg]
-    ifs_nodes = np.unique(grid.element_faces(first, 2, 0)[0])
+    end_faces, end_areas = grid.element_faces(first, 2, 0)
+    w = np.zeros(grid.n_nodes)
+    np.add.at(w, end_faces.ravel(), np.repeat(end_areas / 4.0, 4))
+    ifs_nodes = np.flatnonzero(w)
+    ifs_weights = w[ifs_nodes] / w.sum()  # the Q1 face quadrature of the mean over the end
 
-    # cell origins (voxel masks), as the 2D model's (module docstring)
-    soft = ext & (_neighbour(void, 0, +1, True) | _neighbour(void, 1, +1, True)
-                  | _neighbour(void, 2, +1, True))
-    peri = ext & (_neighbour(cortex, 0, -1, False) | _neighbour(cortex, 1, -1, False))
+    # cell origins (voxel masks), as the 2D model's (module docstring); the periosteum's
+    # cortex neighbour is on the side towards the bone axis
+    peri = ext & (((X > 0) & _neighbour(cortex, 0, -1, False))
+                  | ((X < 0) & _neighbour(cortex, 0, +1, False))
+                  | ((Y > 0) & _neighbour(cortex, 1, -1, False))
+                  | ((Y < 0) & _neighbour(cortex, 1, +1, False)))
     mar = marrow & _neighbour(region == geo.INTERNAL_CALLUS, 2, -1, False)
     origin = {"soft_tissue": soft, "periosteum": peri, "marrow": mar}
     for k, m in origin.items():
@@ -161,17 +237,23 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
 
     model = CallusModel3D(dims=dims, h=float(h), grid=grid, region=region,
                           drained_nodes=drained_nodes, load_faces=load_faces,
-                          load_areas=load_areas, ifs_nodes=ifs_nodes,
+                          load_areas=load_areas, ifs_nodes=ifs_nodes, ifs_weights=ifs_weights,
                           cell_domain=np.isin(region, geo.CELL_REGIONS), origin_masks=origin,
                           surface_nodes=surface, drained_faces=tuple(drained), probes={},
-                          probe_points={})
+                          probe_points={}, section=section, share=share)
+    i0 = section_index(x)
     pts = geo.default_probe_points(dims) if probes is None else dict(probes)
-    for name, (pr, pz) in pts.items():  # on the x-z section, y = 0+
-        i = int(np.clip(np.searchsorted(xy, pr, side="right") - 1, 0, xy.size - 2))
+    for name, (pr, pz) in pts.items():  # on the y-z section x = 0+, at y = r
+        j = int(np.clip(np.searchsorted(y, pr, side="right") - 1, 0, y.size - 2))
         k = int(np.clip(np.searchsorted(z, pz, side="right") - 1, 0, z.size - 2))
-        if not (0 <= pr <= xy[-1] and 0 <= pz <= z[-1]) or region[i, 0, k] == geo.VOID:
+        if not (0 <= pr <= y[-1] and 0 <= pz <= z[-1]) or region[i0, j, k] == geo.VOID:
             raise InputError(f"probes.{name} = ({pr:g}, {pz:g}) mm: outside the 3D model's "
                              "callus and bone")
-        model.probes[name] = int(np.ravel_multi_index((i, 0, k), region.shape))
+        model.probes[name] = int(np.ravel_multi_index((i0, j, k), region.shape))
         model.probe_points[name] = (float(pr), float(pz))
     return model
+
+
+def section_index(x_nodes: np.ndarray) -> int:
+    """The voxel layer of the y-z section x = 0+ (the figures' and probes' plane)."""
+    return int(np.searchsorted(np.asarray(x_nodes), 0.0, side="right") - 1)

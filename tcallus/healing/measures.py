@@ -25,6 +25,15 @@ def interfragmentary_strain(geometry, uz: np.ndarray) -> float:
     return -geometry.interfragmentary_strain(uz)
 
 
+def healing_strain(geometry, nodal) -> float:
+    """The day's interfragmentary strain of the load case (the healing test's IFS,
+    compression positive) from the ``nodal`` fields: the geometry's own
+    (``geometry.healing_strain``, the 3D torsion model's interfragmentary shear strain)
+    or the axial IFS."""
+    own = getattr(geometry, "healing_strain", None)
+    return own(nodal) if own is not None else interfragmentary_strain(geometry, nodal["u_z"])
+
+
 def callus_fractions(fractions: dict, regulated: np.ndarray) -> dict[str, np.ndarray]:
     """The tissue ``fractions`` (name -> per-element array) on the element grid,
     zero outside the ``regulated`` (callus) elements."""

@@ -137,6 +137,8 @@ class HealingSimulation:
         #: the fixator on the half model's loaded end (N/mm, 2D)
         self.platen_stiffness = platen_stiffness(config)
         self.times, self.forces = ramp_history(L.peak_force, L.ramp_time, L.ramp_steps)
+        #: each ramp step's fraction of the configured peak loads (the 3D moments with it)
+        self.ramp_factors = ramp_history(1.0, L.ramp_time, L.ramp_steps)[1]
         self.cells = (make_cell_model if cell_model is None else cell_model)(config, gm)
         # the mechanics: 2D small or large strain, 3D small strain (tcallus.healing.discretisation)
         self.poro = self.discretisation.mechanics(config, gm, self._materials(self.initial_state()))
@@ -272,7 +274,9 @@ class HealingSimulation:
                                               memory)
         self.poro.set_materials(mats)
         try:
-            res = self.poro.run(self.times, self._day_forces(day))
+            res = self.discretisation.run_day(
+                self.poro, self.times, self._day_forces(day),
+                self.ramp_factors * self.config.loading.load_factor(day))
         except SolverError as exc:
             raise SimulationError(f"day {day}: poroelastic solve failed: {exc}") from exc
         if memory is not None:
@@ -315,7 +319,7 @@ class HealingSimulation:
         """IFS, tissue fractions, bridging, the history row and the day's fields."""
         day = state.day
         nodal = self.poro.nodal_fields(res.x)
-        ifs = measures.interfragmentary_strain(self.geometry, nodal["u_z"])
+        ifs = measures.healing_strain(self.geometry, nodal)
         if hasattr(self.cells, "tissue_fractions"):  # tissues follow the model's own cells
             fr = self.cells.tissue_fractions(state.arrays)
         else:
@@ -324,6 +328,7 @@ class HealingSimulation:
         row = history_row(self.geometry, self.volumes, day=day, ifs=ifs, fractions=fr,
                           stimuli=st, rule_fields=rule_fields, f=f, result=res,
                           seconds=time.perf_counter() - t0, seconds_fe=t_fe)
+        row.update(self.geometry.movements(nodal))  # 3D: bending and torsion angles
         state.ifs_log.append(ifs)
         state.fraction_log.append(region_fractions(row))
         if state.bridged_day is None and self.bridged(fr):

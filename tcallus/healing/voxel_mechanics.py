@@ -25,6 +25,64 @@ from .geometry3d import CallusModel3D
 NODAL_NAMES = ("u_x", "u_y", "u_z", "p")
 
 
+def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment: float,
+                        torque: float) -> StructuredBC:
+    """The model's supports and loads (module docstring), the loads at their peak: the
+    axial ``force`` (N, compressive, of the full bone), the ``bending_moment`` about x and
+    the ``torque`` about z (N m) as tractions on the cortex end, each the model's share
+    of the full bone's (:attr:`CallusModel3D.share`) through the areas and moments of the
+    voxelised end (exact for the Q1 face loads: the nodal moments equal the faces').
+
+    z = 0: symmetric (u_z = 0) for the axial force and bending; antisymmetric for torsion
+    (u_x = u_y = 0 and p = 0, u_z free: the fracture plane does not turn, the fragments
+    rotate opposite ways), with u_z = 0 at three nodes on the axis lines of the plane
+    (x = 0 or y = 0, where the warping of the 4-fold symmetric section vanishes) against
+    the rigid translation and tilts that the plane leaves free. x = 0 (quarter, half):
+    u_x = 0; y = 0 (quarter): u_y = 0."""
+    g = geometry.grid
+    faces, areas = geometry.load_faces, geometry.load_areas
+    xyz = g.node_coordinates()
+    xf, yf = (xyz[faces, d].mean(axis=1) for d in (0, 1))  # face centres
+    share = geometry.share
+    tractions = []
+    if force:
+        tractions.append((faces, areas, 2, -float(force) * share / float(areas.sum())))
+    if bending_moment:
+        I_x = float(np.sum(areas * yf ** 2)) / share  # of the full end, mm^4
+        tractions.append((faces, areas, 2, 1e3 * float(bending_moment) * yf / I_x))
+    fixed = {(2, 0): (2,)}
+    drained_nodes = geometry.drained_nodes.copy()
+    fixed_nodes = []
+    if torque:
+        J = float(np.sum(areas * (xf ** 2 + yf ** 2))) / share  # polar, of the full end
+        tau = 1e3 * float(torque) / J
+        tractions += [(faces, areas, 0, -tau * yf), (faces, areas, 1, tau * xf)]
+        fixed = {(2, 0): (0, 1)}
+        drained_nodes |= g.boundary_nodes(2, 0)
+        fixed_nodes = [(n, 2) for n in _axis_line_nodes(g)]
+    if geometry.grid.axes[0][0] >= 0:
+        fixed[(0, 0)] = (0,)
+    if geometry.grid.axes[1][0] >= 0:
+        fixed[(1, 0)] = (1,)
+    return StructuredBC(fixed=fixed, drained_nodes=drained_nodes, face_tractions=tractions,
+                        fixed_nodes=fixed_nodes)
+
+
+def _axis_line_nodes(grid) -> list[int]:
+    """Three active nodes of the plane z = 0 on the lines x = 0 and y = 0: the centre and
+    its nearest neighbours along +x and +y."""
+    x, y, _ = grid.axes
+    i0, j0 = int(np.argmin(np.abs(x))), int(np.argmin(np.abs(y)))
+    shape = grid.node_shape
+    active = grid.active_nodes()
+    nodes = [int(np.ravel_multi_index((i, j, 0), shape))
+             for i, j in ((i0, j0), (i0 + 1, j0), (i0, j0 + 1))]
+    if not all(active[n] for n in nodes):
+        raise ValueError("torsion: the nodes at the bone axis of the fracture plane are not "
+                         "in the model")
+    return nodes
+
+
 class VoxelMechanics:
     """The 3D quarter model's ramp (module docstring); ``solver``: a linear solver of
     :mod:`tcallus.linsolve`; ``peak_force`` (N) only scales the unit load."""
@@ -34,14 +92,13 @@ class VoxelMechanics:
     formulation = None
 
     def __init__(self, geometry: CallusModel3D, materials: ElementMaterials, *, solver,
-                 stab_factor: float):
+                 stab_factor: float, force: float = 500.0, bending_moment: float = 0.0,
+                 torque: float = 0.0):
         self.geometry = geometry
-        area = float(geometry.load_areas.sum())
-        # the traction of 1 N of total force on the quarter's cortex end (MPa per N)
-        unit = -0.25 / area
-        self.bc = StructuredBC(fixed={(0, 0): (0,), (1, 0): (1,), (2, 0): (2,)},
-                               drained_nodes=geometry.drained_nodes,
-                               face_tractions=[(geometry.load_faces, geometry.load_areas, 2, unit)])
+        self.loads = {"force_n": float(force), "bending_moment_nm": float(bending_moment),
+                      "torque_nm": float(torque)}
+        self.bc = boundary_conditions(geometry, force=force, bending_moment=bending_moment,
+                                      torque=torque)
         self._porosity = np.asarray(materials.porosity, dtype=float).ravel()
         self.model = StructuredPoroModel(geometry.grid, self.bc, **self._arrays(materials),
                                          stab_factor=stab_factor, solver=solver)
@@ -68,9 +125,9 @@ class VoxelMechanics:
         self._porosity = np.asarray(materials.porosity, dtype=float).ravel()
         self.model.set_materials(**self._arrays(materials))
 
-    def run(self, times, forces) -> RampResult:
-        """The ramp to ``forces`` (N, total axial force of the full bone) at ``times``
-        (s); the state at the last step in ``x``."""
+    def run(self, times, factors) -> RampResult:
+        """The ramp: every load of the constructor times ``factors`` (one per step) at
+        ``times`` (s); the state at the last step in ``x``."""
         times = np.asarray(times, dtype=float)
         stats = self.model.solver.stats
         before = [int(stats["iterations"])]
@@ -80,7 +137,7 @@ class VoxelMechanics:
             before[0] = int(stats["iterations"])
             return its
 
-        its = self.model.run(times, np.asarray(forces, dtype=float), record=record)
+        its = self.model.run(times, np.asarray(factors, dtype=float), record=record)
         x = self._last
         return RampResult(x=x, times=times, iterations=its, newton_iterations=[1] * len(its))
 

@@ -31,14 +31,16 @@ def load_day(folder: Path, day: int) -> dict:
 
 def section(day: dict) -> dict:
     """The fields of a saved day as the tissue maps draw them, on (r, z): a 2D day as
-    saved; a 3D day (``x_nodes`` saved) on its x-z section, the first voxel layer y = 0+
-    (r -> x), so 2D and 3D maps read alike."""
+    saved; a 3D day (``x_nodes`` saved) on its y-z section, the voxel layer x = 0+ (r ->
+    y; the whole y range of a half or full model, so a bending case shows both sides), so
+    2D and 3D maps read alike."""
     if "x_nodes" not in day:
         return day
-    out = {"r_nodes": day["x_nodes"], "z_nodes": day["z_nodes"]}
+    i0 = int(np.searchsorted(day["x_nodes"], 0.0, side="right") - 1)
+    out = {"r_nodes": day["y_nodes"], "z_nodes": day["z_nodes"]}
     for k, v in day.items():
         if k not in out and np.ndim(v) == 3:
-            out[k] = v[:, 0, :]
+            out[k] = v[i0]
         elif k not in out and k not in ("x_nodes", "y_nodes"):
             out[k] = v
     return out

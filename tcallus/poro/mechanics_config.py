@@ -22,8 +22,20 @@ class LoadingConfig(Section):
     _prefix = "loading"
 
     peak_force: float = param(500.0, "Total axial compressive force on the cortical shaft end "
-                              "(full ring, not the quarter model).", "N", min=0.0,
-                              min_exclusive=True)
+                              "(full ring, not the quarter model); 0 only for a 3D torsion "
+                              "(loading.torque) or bending-only case.", "N", min=0.0)
+    bending_moment: float = param(
+        0.0, "3D model (model.dimension = 3): bending moment about the x axis on the loaded "
+        "cortex end, ramped with the axial force; positive puts the +y side in tension. "
+        "Applied as the beam-theory traction M y / I on the voxelised cortex end (St Venant: "
+        "the callus sees the resultant); the model is the half x >= 0.", "N m", min=-1e3,
+        max=1e3)
+    torque: float = param(
+        0.0, "3D model: torsional moment about the bone axis z on the loaded cortex end, "
+        "ramped as the axial force (traction T r / J tangential to the voxelised end); the "
+        "model is the full cross-section, antisymmetric about the fracture plane (u_x = u_y "
+        "= p = 0 there), so it takes no axial force or bending moment with it.", "N m",
+        min=-1e3, max=1e3)
     ramp_time: float = param(0.5, "Duration of the linear load ramp; stimuli are evaluated at "
                              "the peak load.", "s", min=0.0, min_exclusive=True)
     ramp_steps: int = param(10, "Number of backward-Euler time steps of the ramp.",

@@ -48,6 +48,8 @@ class StructuredBC:
     #: component, MPa, or an array of one traction per face), as
     #: :meth:`StructuredGrid.boundary_faces` gives them
     face_tractions: Sequence[tuple[np.ndarray, np.ndarray, int, float | np.ndarray]] = ()
+    #: single node components held at 0: (flat node index, component)
+    fixed_nodes: Sequence[tuple[int, int]] = ()
 
 
 class StructuredPoroModel:
@@ -178,6 +180,8 @@ class StructuredPoroModel:
                 if c not in (0, 1, 2):
                     raise ValueError(f"StructuredBC.fixed: component {c} (allowed 0, 1, 2)")
                 free_u[3 * np.flatnonzero(on) + c] = False
+        for node, c in self.bc.fixed_nodes:
+            free_u[3 * int(node) + int(c)] = False
         free_p = nodes.copy()
         for axis, side in self.bc.drained:
             free_p &= ~g.boundary_nodes(axis, side)

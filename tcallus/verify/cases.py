@@ -257,3 +257,9 @@ from .tube3d import TUBE_CASES  # noqa: E402
 
 CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
               for name, (fn, extra) in TUBE_CASES.items()})
+
+# the 3D model's symmetry reductions against the full length (tcallus.verify.loads3d)
+from .loads3d import REDUCTION_CASES  # noqa: E402
+
+CASES.update({name: (lambda p, _fn=fn: [Row(**r) for r in _fn(p)], extra)
+              for name, (fn, extra) in REDUCTION_CASES.items()})
