@@ -169,7 +169,8 @@ def test_range_message_names_key_value_range_unit():
     ("model.element_size", 0, r"must be in \(0, 5\] \(mm\)"),
     ("model.element_size", 5.5, r"must be in \(0, 5\] \(mm\)"),
     ("model.far_field_factor", 0.5, r"must be >= 1"),
-    ("loading.peak_force", 0.0, r"must be > 0 \(N\)"),
+    ("loading.peak_force", 0.0, r"the axisymmetric model has no other load"),
+    ("loading.peak_force", -1.0, r"must be >= 0 \(N\)"),
     ("loading.ramp_steps", 1001, r"must be in \[1, 1000\]"),
     ("cells.diffusion", -0.1, r"must be >= 0 \(mm\^2/day\)"),
     ("regulation.prendergast.b", 0, r"must be > 0 \(um/s\)"),
@@ -327,7 +328,8 @@ def test_replace_and_diff():
 # presets and files --------------------------------------------------------------------
 def test_presets():
     assert set(PRESETS) == {"paper-soft-tissue", "paper-periosteum", "paper-marrow",
-                            "paper-all", "paper-instant", "axial-3d"}
+                            "paper-all", "paper-instant", "axial-3d", "axial-bending-3d",
+                            "torsion-3d"}
     for name, values in PRESETS.items():
         c = apply_preset(D, name)
         for key, value in values.items():
