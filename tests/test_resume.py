@@ -107,6 +107,23 @@ def test_sigkill_then_resume_with_mechanics_every_3(tmp_path):
     _large_strain_kill_resume(tmp_path, 9, ["model.mechanics_every=3"])
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("load", ["axial", "torsion"])
+def test_sigkill_then_resume_in_3d(load, tmp_path):
+    """The 3D voxel model (2 mm voxels; the torsion case on the full cross-section):
+    killed after day 2 and resumed, the history is the uninterrupted run's."""
+    days = 8
+    extra = {"axial": [], "torsion": ["--set", "loading.peak_force=0", "--set",
+                                      "loading.torque=5"]}[load]
+    swap = {"30": str(days), "model.element_size=1.0": "model.voxel_size=2"}
+    args = [swap.get(a, a) for a in ARGS] + ["--preset", "axial-3d"] + extra
+    ref = tmp_path / "ref"
+    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    _kill_resume_compare(ref, tmp_path, args, days)
+
+
 def _kill_resume_compare(reference, tmp_path, args, days):
     """Kill -9 a run after day 2, resume it, compare with the uninterrupted ``reference``."""
     out = tmp_path / "run"
