@@ -61,14 +61,17 @@ def tissue_rgb(region: np.ndarray, fractions: Mapping[str, np.ndarray]) -> np.nd
     return rgba
 
 
-def draw_tissue_map(ax, r_nodes, z_nodes, region, fractions, title=None) -> None:
+def draw_tissue_map(ax, r_nodes, z_nodes, region, fractions, title=None,
+                    labels: tuple[str, str] = ("r (mm)", "z (mm)")) -> None:
+    """The map on the nodes ``r_nodes`` x ``z_nodes`` (mm; any two axes of a section,
+    named by ``labels``)."""
     rgba = tissue_rgb(np.asarray(region), fractions)
     ax.pcolormesh(r_nodes, z_nodes, np.transpose(rgba, (1, 0, 2)), shading="flat")
     ax.set_aspect("equal")
     ax.set_xlim(r_nodes[0], r_nodes[-1])
     ax.set_ylim(z_nodes[0], z_nodes[-1])
-    ax.set_xlabel("r (mm)")
-    ax.set_ylabel("z (mm)")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
     if title:
         ax.set_title(title, fontsize=9)
 
@@ -81,13 +84,14 @@ def tissue_legend_handles():
 
 
 def plot_tissue_maps(maps: Sequence[tuple[int, Mapping]], r_nodes, z_nodes, region, path,
-                     title: str | None = None, z_max: float | None = None) -> Path:
+                     title: str | None = None, z_max: float | None = None,
+                     labels: tuple[str, str] = ("r (mm)", "z (mm)")) -> Path:
     """One panel per (day, fractions); ``fractions`` maps FRACTION_NAMES to (nr, nz)."""
     n = max(1, len(maps))
     fig = Figure(figsize=(2.2 * n + 1.6, 4.2), dpi=120)
     axes = fig.subplots(1, n, squeeze=False)[0]
     for ax, (day, fr) in zip(axes, maps):
-        draw_tissue_map(ax, r_nodes, z_nodes, region, fr, title=f"day {day}")
+        draw_tissue_map(ax, r_nodes, z_nodes, region, fr, title=f"day {day}", labels=labels)
         if z_max:
             ax.set_ylim(0, z_max)
     for ax in axes[1:]:
@@ -175,6 +179,37 @@ def plot_ifs(curves: Mapping[str, tuple[Sequence[float], Sequence[float]]], path
     ax.set_ylim(bottom=0)
     ax.legend()
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+#: the 3D model's interfragmentary movements in history.csv -> (axis label, panel)
+MOVEMENTS = {"bending_angle_deg": ("relative rotation (deg)", 0),
+             "torsion_angle_deg": ("relative rotation (deg)", 0),
+             "ifm_plus_y_mm": ("axial movement (mm)", 1), "ifm_minus_y_mm": ("axial movement (mm)", 1)}
+
+
+def plot_movements(rows: Sequence[Mapping], path) -> Path | None:
+    """The interfragmentary movements of a 3D run against day (rotations, and the
+    openings on the two sides in bending); None when the rows have none."""
+    names = [k for k in MOVEMENTS if rows and k in rows[0]]
+    if not names:
+        return None
+    days = [r["day"] for r in rows]
+    panels = sorted({MOVEMENTS[k][1] for k in names})
+    fig = Figure(figsize=(5 * len(panels), 4), dpi=120)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for k in names:
+        label, panel = MOVEMENTS[k]
+        ax = axes[panels.index(panel)]
+        ax.plot(days, [r[k] for r in rows], label=k.replace("_", " "))
+        ax.set_ylabel(label)
+    for ax in axes:
+        ax.set_xlabel("day (iteration)")
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Interfragmentary movement at peak load")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -46,6 +46,20 @@ def section(day: dict) -> dict:
     return out
 
 
+def gap_section(day: dict, z: float) -> dict:
+    """A 3D day's fields on the cross-section (x, y) through the voxel layer at height
+    ``z`` (mm), as :func:`section` gives them (r -> x, z -> y)."""
+    k = int(np.clip(np.searchsorted(day["z_nodes"], z, side="right") - 1, 0,
+                    day["z_nodes"].size - 2))
+    out = {"r_nodes": day["x_nodes"], "z_nodes": day["y_nodes"]}
+    for key, v in day.items():
+        if key not in out and np.ndim(v) == 3:
+            out[key] = v[:, :, k]
+        elif key not in out and key not in ("x_nodes", "y_nodes", "z_nodes"):
+            out[key] = v
+    return out
+
+
 def choose_map_days(saved, wanted=None, max_maps: int | None = None) -> list[int]:
     """The days of a run's tissue maps, the one rule of ``tcallus plot``, ``compare`` and
     ``reproduce``: the ``wanted`` days (e.g. ``output.map_days``) among the ``saved``
@@ -78,7 +92,8 @@ def run_settings(folder: Path) -> dict:
     half = cfg.get("geometry", {}).get("external_callus_half_length")
     return {"map_days": cfg.get("output", {}).get("map_days"),
             "origin": cfg.get("model", {}).get("origin"),
-            "z_max": 2.5 * half if half else None}
+            "z_max": 2.5 * half if half else None,
+            "gap": cfg.get("geometry", {}).get("gap")}
 
 
 def fractions_of(z: dict) -> dict:
@@ -108,19 +123,33 @@ def replot(folder: Path, map_days=None, max_maps: int = 8, title: str | None = N
     if map_days is None:  # the run's output.map_days, all of them; without: max_maps days
         wanted = settings["map_days"]
         map_days = choose_map_days(days, wanted, None if wanted is not None else max_maps)
-    grid = section(load_day(folder, days[-1]))
+    last = load_day(folder, days[-1])
+    grid = section(last)
+    three_d = "x_nodes" in last
     if z_max is None and settings["z_max"]:
         z_max = min(float(grid["z_nodes"][-1]), settings["z_max"])
     maps = [(d, fractions_of(section(load_day(folder, d)))) for d in map_days]
     fig_dir = folder / "figures"
+    labels = ("y (mm)", "z (mm)") if three_d else ("r (mm)", "z (mm)")
     out = [figures.plot_tissue_maps(maps, grid["r_nodes"], grid["z_nodes"], grid["region"],
                                     fig_dir / "tissue_maps.png",
-                                    title=f"Tissue maps: {title}", z_max=z_max)]
+                                    title=f"Tissue maps: {title}", z_max=z_max, labels=labels)]
     if animation:
         out.append(figures.animate_tissue_maps(
             days, lambda d: fractions_of(section(load_day(folder, d))), grid["r_nodes"],
             grid["z_nodes"],
             grid["region"], fig_dir / "tissue_maps.gif", title=title, z_max=z_max))
+    if three_d:  # 3D: the cross-section through the gap, the movements
+        zq = 0.25 * float(settings["gap"] or 0.0)
+        sec = gap_section(last, zq)
+        gmaps = [(d, fractions_of(gap_section(load_day(folder, d), zq))) for d in map_days]
+        out.append(figures.plot_tissue_maps(
+            gmaps, sec["r_nodes"], sec["z_nodes"], sec["region"], fig_dir / "gap_section.png",
+            title=f"Tissue maps, cross-section at z = {zq:g} mm: {title}",
+            labels=("x (mm)", "y (mm)")))
+        moved = figures.plot_movements(rows, fig_dir / "movements.png")
+        if moved is not None:
+            out.append(moved)
     out.append(figures.plot_ifs({title: ([r["day"] for r in rows], [r["ifs"] for r in rows])},
                                 fig_dir / "ifs.png"))
     probes = sorted({k[len("probe_"):-len("_gamma")] for k in rows[0]
