@@ -126,6 +126,11 @@ ACTIVATORS = {
 }
 
 
+#: keys of the 3D model: drawn, they turn it on half the time (with small strain, its
+#: kinematics, half of those times; otherwise the refusal is what is checked)
+THREE_D_KEYS = ("loading.torque", "loading.bending_moment", "model.dimension")
+
+
 def activator(key):
     """The (switch key, value) a drawn ``key`` acts under, or None."""
     for prefix, switch in ACTIVATORS.items():
@@ -144,6 +149,14 @@ def configurations(draw):
         switch = activator(key)
         if switch is not None and switch[0] not in doc and draw(st.booleans()):
             doc[switch[0]] = switch[1]
+    if any(k in doc for k in THREE_D_KEYS) and draw(st.booleans()):
+        # the 3D model on coarse voxels, without the 2D spacing keys it refuses
+        doc["model.dimension"] = 3
+        doc.pop("model.element_size")
+        doc.pop("model.level")
+        doc.setdefault("model.voxel_size", draw(st.sampled_from([2.0, 2.5])))
+        if "mechanics.kinematics" not in doc and draw(st.booleans()):
+            doc["mechanics.kinematics"] = "small"
     if "output.figures" not in doc:
         doc["output.figures"] = False  # figures cost seconds; drawn when the key is chosen
     if "output.vtk" not in doc:
