@@ -62,11 +62,13 @@ def check_load_case(config) -> None:
     """The loads the model of ``model.dimension`` can carry, one line naming the key."""
     lo = config.loading
     if config.model.dimension == 2:
-        for key in ("bending_moment", "torque"):
+        for key, unit in (("bending_moment", "N m"), ("torque", "N m"),
+                          ("fixator_bending_stiffness", "N m/rad"),
+                          ("fixator_torsional_stiffness", "N m/rad")):
             if getattr(lo, key) != 0.0:
-                raise ConfigError(f"loading.{key} = {getattr(lo, key):g} N m needs the 3D model "
-                                  "(model.dimension = 3): the axisymmetric model carries the "
-                                  "axial load only")
+                raise ConfigError(f"loading.{key} = {getattr(lo, key):g} {unit} needs the 3D "
+                                  "model (model.dimension = 3): the axisymmetric model "
+                                  "carries the axial load only")
         if lo.peak_force == 0.0:
             raise ConfigError("loading.peak_force = 0: the axisymmetric model has no other "
                               "load (allowed: > 0 N)")
@@ -88,9 +90,6 @@ def check_3d(config) -> None:
     for key, bad, why in _NOT_IN_3D:
         if config.get(key) == bad:
             raise ConfigError(f"{key} = {bad!r} with model.dimension = 3: {why}")
-    if config.loading.fixator_axial_stiffness > 0:
-        raise ConfigError("loading.fixator_axial_stiffness with model.dimension = 3: the "
-                          "fixator is built for the 2D model only")
     if config.cells.model != "diffusion":
         raise ConfigError(f"cells.model = {config.cells.model!r} with model.dimension = 3: "
                           "the 3D model runs the paper's diffusion model only (allowed: "
@@ -298,7 +297,8 @@ class ConfigBase(Section):
                                   f"got {type(sec).__name__}")
         solver, mech = getattr(self, "solver", None), getattr(self, "mechanics", None)
         lo = getattr(self, "loading", None)
-        if lo is not None and getattr(lo, "fixator_axial_stiffness", 0.0) > 0:
+        two_d = getattr(getattr(self, "model", None), "dimension", 2) == 2
+        if two_d and lo is not None and getattr(lo, "fixator_axial_stiffness", 0.0) > 0:
             if lo.load_mode != "rigid":
                 raise ConfigError(f"loading.fixator_axial_stiffness = "
                                   f"{lo.fixator_axial_stiffness:g} needs loading.load_mode = "

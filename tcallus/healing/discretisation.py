@@ -80,7 +80,10 @@ class Voxel:
         L = config.loading
         return VoxelMechanics(geometry, materials, solver=solver_from_config(config.solver),
                               stab_factor=config.solver.stabilisation, force=L.peak_force,
-                              bending_moment=L.bending_moment, torque=L.torque)
+                              bending_moment=L.bending_moment, torque=L.torque,
+                              fixator={"axial": L.fixator_axial_stiffness,
+                                       "bending": L.fixator_bending_stiffness,
+                                       "torsional": L.fixator_torsional_stiffness})
 
     @staticmethod
     def run_day(poro, times, forces, factors):
@@ -102,6 +105,9 @@ DIMENSIONS = MappingProxyType({2: Axisymmetric, 3: Voxel})
 
 
 def platen_stiffness(config) -> float:
-    """The fixator on the half model's loaded end (N/mm): pin to pin it spans twice the
-    end's displacement, so k_f x IFM = 2 k_f x u_end."""
+    """The 2D fixator on the half model's rigid platen (N/mm): pin to pin it spans twice
+    the end's displacement, so k_f x IFM = 2 k_f x u_end (the 3D model's fixator is its
+    mechanics' springs, :func:`tcallus.healing.voxel_mechanics.fixator_spring`)."""
+    if config.model.dimension != 2:
+        return 0.0
     return 2.0 * float(config.loading.fixator_axial_stiffness)

@@ -68,6 +68,45 @@ def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment
                         fixed_nodes=fixed_nodes)
 
 
+#: fixator spring -> the sections where its motion is free (elsewhere symmetry holds it)
+FIXATOR_SECTIONS = {"quarter": ("axial",), "half": ("axial", "bending"),
+                    "full": ("torsional",)}
+#: fixator spring -> (history column, the load it shares, model units -> the column's)
+FIXATOR_COLUMNS = {"axial": ("fixator_force_n", "force_n", 1.0),
+                   "bending": ("fixator_moment_nm", "bending_moment_nm", 1e-3),
+                   "torsional": ("fixator_torque_nm", "torque_nm", 1e-3)}
+FIXATOR_SHARES = {"axial": "callus_load_share", "bending": "callus_moment_share",
+                  "torsional": "callus_torque_share"}
+
+
+def fixator_spring(geometry: CallusModel3D, name: str, stiffness: float):
+    """The model's spring of a fixator (full-bone ``stiffness``: N/mm axial, N m/rad
+    bending and torsional) on the loaded cortex end's mean motion (area-weighted): the mean
+    axial displacement, the rotation about x (the slope of u_z in y) or about z. Pin to pin
+    the fixator spans both fragments, twice the end's motion, and the model holds its
+    share of the section: k_model = 2 x share x k (x 1e3 for N m -> N mm)."""
+    g = geometry.grid
+    faces, areas = geometry.load_faces, geometry.load_areas
+    w = np.zeros(g.n_nodes)
+    np.add.at(w, faces.ravel(), np.repeat(areas / 4.0, 4))
+    w /= w.sum()
+    X = g.node_coordinates()
+    vec = np.zeros((g.n_nodes, 3))
+    if name == "axial":
+        vec[:, 2] = w
+        k = float(stiffness)
+    elif name == "bending":
+        y = X[:, 1] - w @ X[:, 1]
+        vec[:, 2] = w * y / np.sum(w * y ** 2)
+        k = 1e3 * float(stiffness)
+    else:  # torsional
+        x, y = X[:, 0], X[:, 1]
+        r2 = np.sum(w * (x ** 2 + y ** 2))
+        vec[:, 0], vec[:, 1] = -w * y / r2, w * x / r2
+        k = 1e3 * float(stiffness)
+    return vec, 2.0 * geometry.share * k
+
+
 def _axis_line_nodes(grid) -> list[int]:
     """Three active nodes of the plane z = 0 on the lines x = 0 and y = 0: the centre and
     its nearest neighbours along +x and +y."""
@@ -93,12 +132,17 @@ class VoxelMechanics:
 
     def __init__(self, geometry: CallusModel3D, materials: ElementMaterials, *, solver,
                  stab_factor: float, force: float = 500.0, bending_moment: float = 0.0,
-                 torque: float = 0.0):
+                 torque: float = 0.0, fixator: dict | None = None):
         self.geometry = geometry
         self.loads = {"force_n": float(force), "bending_moment_nm": float(bending_moment),
                       "torque_nm": float(torque)}
         self.bc = boundary_conditions(geometry, force=force, bending_moment=bending_moment,
                                       torque=torque)
+        #: the fixator's springs that act in this section: (name, full-bone stiffness)
+        self.fixator = [(name, k) for name, k in (fixator or {}).items()
+                        if k > 0 and name in FIXATOR_SECTIONS[geometry.section]]
+        if self.fixator:
+            self.bc.springs = [fixator_spring(geometry, name, k) for name, k in self.fixator]
         self._porosity = np.asarray(materials.porosity, dtype=float).ravel()
         self.model = StructuredPoroModel(geometry.grid, self.bc, **self._arrays(materials),
                                          stab_factor=stab_factor, solver=solver)
@@ -144,6 +188,20 @@ class VoxelMechanics:
     @property
     def _last(self) -> np.ndarray:
         return self.model.last_state
+
+    def fixator_row(self, x: np.ndarray, factor: float) -> dict[str, float]:
+        """The fixator's loads at peak (full bone: N, N m) and the callus's shares of the
+        applied loads (``factor``: the day's peak fraction of the configured loads)."""
+        out = {}
+        forces = self.model.spring_forces(x) / self.geometry.share  # model -> full bone
+        for (name, _), f in zip(self.fixator, forces):
+            column, load_key, scale = FIXATOR_COLUMNS[name]
+            value = abs(float(f)) * scale
+            out[column] = value
+            applied = abs(self.loads[load_key]) * factor
+            # the callus carries what the fixator does not (nan: no such load applied)
+            out[FIXATOR_SHARES[name]] = 1.0 - value / applied if applied > 0 else float("nan")
+        return out
 
     def stimuli(self, x: np.ndarray, velocity: str = "interstitial") -> dict:
         """Per-voxel stimuli of the state ``x`` (flat; the keys of

@@ -58,7 +58,18 @@ class LoadingConfig(Section):
         "pin across the fracture (0 = none). It carries k_f x IFM of the load, the callus "
         "the rest (history: fixator_force_n, callus_load_share); the half model (symmetric "
         "about the fracture plane) holds it as 2 k_f on its loaded end. Needs "
-        "loading.load_mode = 'rigid' (the loaded end moves as one).", "N/mm", min=0.0)
+        "loading.load_mode = 'rigid' (the loaded end moves as one) in 2D; in 3D it acts on "
+        "the loaded end's mean axial displacement (the end stays traction-loaded).", "N/mm",
+        min=0.0)
+    fixator_bending_stiffness: float = param(
+        0.0, "3D model: bending stiffness of the fixator about x, pin to pin (0 = none), on "
+        "the relative rotation of the fragments (history: fixator_moment_nm, "
+        "callus_moment_share); acts in the half model (a bending load).", "N m/rad", min=0.0)
+    fixator_torsional_stiffness: float = param(
+        0.0, "3D model: torsional stiffness of the fixator about the bone axis (0 = none), on "
+        "the relative rotation of the fragments (history: fixator_torque_nm, "
+        "callus_torque_share); acts in the full cross-section (a torque).", "N m/rad",
+        min=0.0)
 
     def _cross_check(self):
         d, f = self.schedule_days, self.schedule_factors

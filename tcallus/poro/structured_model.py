@@ -50,6 +50,10 @@ class StructuredBC:
     face_tractions: Sequence[tuple[np.ndarray, np.ndarray, int, float | np.ndarray]] = ()
     #: single node components held at 0: (flat node index, component)
     fixed_nodes: Sequence[tuple[int, int]] = ()
+    #: springs on generalised displacements q = g . u: (g over the nodal displacements,
+    #: (n_nodes, 3); stiffness k), energy k q^2 / 2 (an external fixator on the loaded end's
+    #: mean motion); applied by the Woodbury identity, the step matrix stays sparse
+    springs: Sequence[tuple[np.ndarray, float]] = ()
 
 
 class StructuredPoroModel:
@@ -78,6 +82,7 @@ class StructuredPoroModel:
         self.version = 0
         self._scatter = None
         self._prepared = None
+        self._woodbury = None
         self._dofs()
         self._assemble()
 
@@ -201,6 +206,11 @@ class StructuredPoroModel:
                                               (faces.shape[0],)), faces.shape[1])
                 np.add.at(F, 3 * faces.ravel() + int(comp), v * share)
         self.unit_load = F[self.u_index]
+        self.spring_vectors = np.array([np.asarray(g, dtype=float).ravel()[self.u_index]
+                                        for g, _ in self.bc.springs]).reshape(-1, self.u_index.size)
+        self.spring_stiffness = np.array([float(k) for _, k in self.bc.springs])
+        if np.any(~(self.spring_stiffness > 0)) or not np.all(np.isfinite(self.spring_stiffness)):
+            raise ValueError("StructuredBC.springs: stiffnesses must be finite and > 0")
         ui, pi = self.u_index, self.p_index
         # the node grid behind the unknowns, for the direct solver's nested dissection:
         # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
@@ -298,14 +308,39 @@ class StructuredPoroModel:
                 # differ by round-off)
                 self.solver.prepare(self.step_system(dt))
                 self._prepared = (self.solver, self.version, dt)
+                self._woodbury = self._spring_correction()
             u, p = x[:self.n_u], x[self.n_u:]
             rhs = np.concatenate([float(f) * self.unit_load,
                                   -(self.Qf.T @ u) - self._LM @ p])
-            x = self.solver.solve(rhs)
+            x = self._solve_with_springs(rhs)
             out.append(record(float(t), x) if record else x.copy())
             t_prev = float(t)
         self.last_state = x
         return out
+
+    def _spring_correction(self):
+        """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs for the prepared
+        step matrix A, G = [g; 0] per spring; None without springs (one extra solve per
+        spring and set-up)."""
+        if not self.spring_vectors.shape[0]:
+            return None
+        G = np.zeros((self.n_u + self.n_p, self.spring_vectors.shape[0]))
+        G[:self.n_u] = self.spring_vectors.T
+        Z = np.stack([self.solver.solve(G[:, i]) for i in range(G.shape[1])], axis=1)
+        cap = np.diag(1.0 / self.spring_stiffness) + G[:self.n_u].T @ Z[:self.n_u]
+        return Z, np.linalg.inv(cap)
+
+    def _solve_with_springs(self, rhs: np.ndarray) -> np.ndarray:
+        """(A + G S G^T)^-1 rhs by the Woodbury identity (A^-1 rhs without springs)."""
+        x = self.solver.solve(rhs)
+        if self._woodbury is None:
+            return x
+        Z, cap = self._woodbury
+        return x - Z @ (cap @ (self.spring_vectors @ x[:self.n_u]))
+
+    def spring_forces(self, x: np.ndarray) -> np.ndarray:
+        """Each spring's generalised force k q (N, or N mm for a rotation) in the state x."""
+        return self.spring_stiffness * (self.spring_vectors @ x[:self.n_u])
 
     def stimuli(self, x: np.ndarray, porosity=0.8, velocity: str = "interstitial") -> dict:
         """Per-element stimuli at the centroid (flat arrays of ``grid.n_elements``; void

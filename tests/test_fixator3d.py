@@ -1,0 +1,99 @@
+"""The 3D fixator: springs on the loaded end's mean motion through the Woodbury identity
+(tcallus.poro.structured_model, tcallus.healing.voxel_mechanics)."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from tcallus.config import Config, ConfigError
+from tcallus.healing import geometry as geo
+from tcallus.healing.geometry3d import build_callus_model_3d
+from tcallus.healing.voxel_mechanics import VoxelMechanics, fixator_spring
+from tcallus.poro.assembly import ElementMaterials
+
+H = 2.0
+
+
+def _materials(m):
+    """Day-0-like materials by region: cortex, marrow, granulation tissue elsewhere."""
+    reg = m.region.ravel()
+    E = np.where(reg == geo.CORTEX, 17e3, np.where(reg == geo.MARROW, 2.0, 1.0))
+    k = np.where(reg == geo.CORTEX, 1e-5, np.where(reg == geo.MARROW, 0.1, 0.01))
+    return ElementMaterials(E=E, nu=np.full(reg.size, 0.17), perm=k,
+                            porosity=np.full(reg.size, 0.8))
+
+
+@pytest.mark.parametrize("section, name, loads", [
+    ("quarter", "axial", {"force": 500.0}),
+    ("half", "bending", {"force": 0.0, "bending_moment": 2.0}),
+    ("full", "torsional", {"force": 0.0, "torque": 5.0}),
+])
+def test_one_step_share_is_kc_over_kc_plus_kf(section, name, loads):
+    """One backward-Euler step is one symmetric linear system whose load is conjugate to
+    the spring's motion (uniform traction: the mean axial displacement; M y / I: the
+    slope; T r / J: the rotation), so the callus's share is k_c / (k_c + k_f) exactly,
+    k_c from the same step without the fixator: to 1e-6, the accuracy of the direct
+    solver's refined solves (measured 3e-7 to 6e-8)."""
+    m = build_callus_model_3d(geo.CallusDimensions(), H, section=section)
+    base = VoxelMechanics(m, _materials(m), solver=None, stab_factor=0.25, **loads)
+    kf = {"axial": 800.0, "bending": 30.0, "torsional": 10.0}[name]
+    fixed = VoxelMechanics(m, _materials(m), solver=None, stab_factor=0.25, **loads,
+                           fixator={name: kf})
+    t, f = [0.5], [1.0]
+    g, _ = fixator_spring(m, name, kf)
+    q0 = float(np.sum(g * np.stack(list(base.nodal_fields(base.run(t, f).x).values())[:3],
+                                   axis=1)))
+    x = fixed.run(t, f).x
+    row = fixed.fixator_row(x, 1.0)
+    load = {"axial": loads.get("force"), "bending": loads.get("bending_moment"),
+            "torsional": loads.get("torque")}[name]
+    unit = 1.0 if name == "axial" else 1e3  # N m -> N mm
+    kc = unit * load / (2.0 * abs(q0))  # full bone: the load over the relative motion
+    share = {"axial": "callus_load_share", "bending": "callus_moment_share",
+             "torsional": "callus_torque_share"}[name]
+    assert row[share] == pytest.approx(kc / (kc + unit * kf), rel=1e-6)
+
+
+def test_woodbury_equals_the_matrix_with_the_spring():
+    """The spring by the Woodbury identity equals a solve of the step matrix with the
+    dense rank-one term added (scipy's LU): to the direct solver's accuracy (residual
+    refined to 1e-8; measured 1.4e-7 in the solution)."""
+    m = build_callus_model_3d(geo.CallusDimensions(), H)
+    mech = VoxelMechanics(m, _materials(m), solver=None, stab_factor=0.25, force=500.0,
+                          fixator={"axial": 700.0})
+    model = mech.model
+    x = mech.run([0.5], [1.0]).x
+    st = model.step_system(0.5)
+    A = sp.bmat([[st.K, -st.Q], [-st.Q.T, -st.C]]).tocsc().toarray()
+    g = np.zeros(A.shape[0])
+    g[:model.n_u] = model.spring_vectors[0]
+    A += model.spring_stiffness[0] * np.outer(g, g)
+    rhs = np.concatenate([model.unit_load, np.zeros(model.n_p)])
+    ref = spla.spsolve(sp.csc_matrix(A), rhs)
+    assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+
+
+def test_a_run_reports_the_fixator_and_the_inert_springs_are_left_out():
+    """In the quarter model only the axial spring acts (the others' motions are held by
+    symmetry); the day reports its force and the callus's share."""
+    from tcallus.healing.simulation import HealingSimulation
+
+    cfg = Config.default().replace(**{
+        "model.dimension": 3, "mechanics.kinematics": "small", "model.voxel_size": H,
+        "loading.fixator_axial_stiffness": 1000.0, "loading.fixator_torsional_stiffness": 5.0})
+    sim = HealingSimulation(cfg)
+    assert [n for n, _ in sim.poro.fixator] == ["axial"]
+    r = sim.advance(sim.initial_state())
+    assert 0 < r.row["callus_load_share"] < 1
+    assert r.row["fixator_force_n"] == pytest.approx(500.0 * (1 - r.row["callus_load_share"]))
+    assert "fixator_torque_nm" not in r.row
+
+
+@pytest.mark.parametrize("keys, match", [
+    ({"loading.fixator_bending_stiffness": 5.0}, r"loading.fixator_bending_stiffness = 5 "
+                                                 r"N m/rad needs the 3D model"),
+    ({"loading.fixator_torsional_stiffness": -1.0}, r"must be >= 0"),
+])
+def test_fixator_refusals(keys, match):
+    with pytest.raises(ConfigError, match=match):
+        Config.default().replace(**keys)
