@@ -293,3 +293,27 @@ def test_torsion_day_reports_the_rotation_and_the_shear_ifs():
     angle = np.radians(r.row["torsion_angle_deg"])
     assert r.ifs == pytest.approx(angle * 12.0 / 10.0, rel=1e-12)  # r_mid / gap
     assert abs(r.row["ifs_axial"]) < 1e-6 and r.ifs > 0.1
+
+
+@pytest.mark.parametrize("section, loads", [
+    ("quarter", {"force": 500.0}), ("half", {"force": 500.0, "bending_moment": 2.0}),
+    ("full", {"force": 0.0, "torque": 5.0})])
+def test_no_rigid_motion_is_left_free(section, loads):
+    """Each of the six rigid motions moves some held displacement (else the stiffness
+    is singular: the half model's y translation was, once)."""
+    from tcallus.healing.voxel_mechanics import boundary_conditions
+    from tcallus.poro.structured_model import StructuredPoroModel
+
+    m = build_callus_model_3d(geo.CallusDimensions(), H, section=section)
+    bc = boundary_conditions(m, **{"bending_moment": 0.0, "torque": 0.0, **loads})
+    model = StructuredPoroModel(m.grid, bc, E=1.0, nu=0.3, perm=1.0)
+    X = m.grid.node_coordinates()
+    held = np.repeat(m.grid.active_nodes(), 3)
+    held[model.u_index] = False
+    modes = [np.tile(np.eye(3)[d], m.grid.n_nodes) for d in range(3)]
+    for W in (np.array([[0, -1, 0], [1, 0, 0], [0, 0, 0]]), np.array([[0, 0, 1], [0, 0, 0],
+                                                                      [-1, 0, 0]]),
+              np.array([[0, 0, 0], [0, 0, -1], [0, 1, 0]])):
+        modes.append((X @ W.T).ravel())
+    for i, r in enumerate(modes):
+        assert np.abs(r[held]).max() > 0, f"rigid mode {i} is free in the {section} model"

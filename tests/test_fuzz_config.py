@@ -140,16 +140,20 @@ def activator(key):
 
 
 @st.composite
-def configurations(draw):
-    """The coarse keys, plus 1-6 other keys drawn from their documented ranges."""
+def configurations(draw, three_d: bool = False):
+    """The coarse keys, plus 1-6 other keys drawn from their documented ranges;
+    ``three_d``: one of them a 3D key (:data:`THREE_D_KEYS`), the 3D model on."""
     doc = {k: draw(s) for k, s in COARSE.items()}
-    for key in draw(st.lists(st.sampled_from(FREE_KEYS), min_size=1, max_size=6, unique=True)):
+    keys = draw(st.lists(st.sampled_from(FREE_KEYS), min_size=1, max_size=6, unique=True))
+    if three_d:
+        keys = [draw(st.sampled_from(THREE_D_KEYS)), *keys]
+    for key in dict.fromkeys(keys):
         doc[key] = draw(key_strategy(key))
     for key in list(doc):
         switch = activator(key)
         if switch is not None and switch[0] not in doc and draw(st.booleans()):
             doc[switch[0]] = switch[1]
-    if any(k in doc for k in THREE_D_KEYS) and draw(st.booleans()):
+    if any(k in doc for k in THREE_D_KEYS) and (three_d or draw(st.booleans())):
         # the 3D model on coarse voxels, without the 2D spacing keys it refuses
         doc["model.dimension"] = 3
         doc.pop("model.element_size")
@@ -221,10 +225,10 @@ def check_outcome(flat, r, out, seconds):
             assert json.loads((out / "summary.json").read_text())["status"] == "failed"
 
 
-def _fuzz(n):
+def _fuzz(n, three_d: bool = False):
     @settings(max_examples=n, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
-    @given(flat=configurations())
+    @given(flat=configurations(three_d))
     def case(tmp_path_factory, flat):
         folder = tmp_path_factory.mktemp("fuzz")
         r, out, seconds = run_case(flat, folder)
@@ -235,6 +239,13 @@ def _fuzz(n):
 @pytest.mark.slow
 def test_fuzzed_configurations_end_cleanly(tmp_path_factory):
     _fuzz(20)(tmp_path_factory)
+
+
+@pytest.mark.slow
+def test_fuzzed_3d_configurations_end_cleanly(tmp_path_factory):
+    """8 cases of the 3D model (a 3D key drawn, model.dimension = 3, small strain half the
+    time): each runs or is refused in one line."""
+    _fuzz(8, three_d=True)(tmp_path_factory)
 
 
 @pytest.mark.study

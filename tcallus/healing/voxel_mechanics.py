@@ -38,7 +38,9 @@ def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment
     rotate opposite ways), with u_z = 0 at three nodes on the axis lines of the plane
     (x = 0 or y = 0, where the warping of the 4-fold symmetric section vanishes) against
     the rigid translation and tilts that the plane leaves free. x = 0 (quarter, half):
-    u_x = 0; y = 0 (quarter): u_y = 0."""
+    u_x = 0; y = 0 (quarter): u_y = 0; the half model's translation along y: u_y = 0 at
+    the node on the bone axis of the fracture plane. No rigid motion is left free
+    (tested)."""
     g = geometry.grid
     faces, areas = geometry.load_faces, geometry.load_areas
     xyz = g.node_coordinates()
@@ -64,6 +66,11 @@ def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment
         fixed[(0, 0)] = (0,)
     if geometry.grid.axes[1][0] >= 0:
         fixed[(1, 0)] = (1,)
+    elif not torque:
+        # the half model: only the fracture plane's u_z and the x = 0 plane's u_x hold it,
+        # so its translation along y is free; one node's u_y holds it (no load along y,
+        # so it takes no force)
+        fixed_nodes = [(_axis_line_nodes(g)[0], 1)]
     return StructuredBC(fixed=fixed, drained_nodes=drained_nodes, face_tractions=tractions,
                         fixed_nodes=fixed_nodes)
 
@@ -108,8 +115,8 @@ def fixator_spring(geometry: CallusModel3D, name: str, stiffness: float):
 
 
 def _axis_line_nodes(grid) -> list[int]:
-    """Three active nodes of the plane z = 0 on the lines x = 0 and y = 0: the centre and
-    its nearest neighbours along +x and +y."""
+    """Three active nodes of the plane z = 0 on the lines x = 0 and y = 0: the one on the
+    bone axis and its nearest neighbours along +x and +y."""
     x, y, _ = grid.axes
     i0, j0 = int(np.argmin(np.abs(x))), int(np.argmin(np.abs(y)))
     shape = grid.node_shape
