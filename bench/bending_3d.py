@@ -80,30 +80,12 @@ def main(argv=None):
         print(f"{M:6.2f} {'never' if below is None else below:>8} "
               f"{'never' if bridged is None else bridged:>8} {days:5d} {secs:6.0f}")
     if args.figure:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         from tcallus.plot import figures
 
         days = [d for d in args.days if any((M, d) in maps for M in args.moments)]
-        fig = Figure(figsize=(2.6 * len(days) + 1.6, 2.9 * len(args.moments)), dpi=110)
-        axes = fig.subplots(len(args.moments), len(days), squeeze=False)
-        for i, M in enumerate(args.moments):
-            for j, d in enumerate(days):
-                ax = axes[i, j]
-                if (M, d) not in maps:
-                    ax.set_axis_off()
-                    continue
-                y, z, region, fr = maps[(M, d)]
-                figures.draw_tissue_map(ax, y, z, region, fr, title=f"M = {M:g} N m, day {d}",
-                                        labels=("y (mm)", "z (mm)"))
-                ax.set_ylim(0, 25)
-        fig.legend(handles=figures.tissue_legend_handles(), loc="center right", fontsize=7,
-                   frameon=False)
-        fig.subplots_adjust(left=0.05, right=0.86, wspace=0.3, hspace=0.35)
-        FigureCanvasAgg(fig)
-        args.figure.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(args.figure)
+        figures.plot_map_grid([[(f"M = {M:g} N m, day {d}", *maps[(M, d)]) if (M, d) in maps
+                                else None for d in days] for M in args.moments],
+                              args.figure, z_max=25)
         print(f"figure: {args.figure}")
 
 

@@ -100,26 +100,12 @@ def main(argv=None):
                                     sim.region[i0], {k: v[i0] for k, v in fr.items()})
             sim.poro.solver.close()
     if args.figure:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         from tcallus.plot import figures
 
-        fig = Figure(figsize=(3.0 * len(args.theories) + 1.6, 7.5), dpi=110)
-        axes = fig.subplots(2, len(args.theories), squeeze=False)
-        for j, theory in enumerate(args.theories):
-            for i, name in enumerate(loads):
-                day, y, z, region, fr = maps[(theory, name)]
-                figures.draw_tissue_map(axes[i, j], y, z, region, fr,
-                                        title=f"{theory}, {name}, day {day}",
-                                        labels=("y (mm)", "z (mm)"))
-                axes[i, j].set_ylim(0, 25)
-        fig.legend(handles=figures.tissue_legend_handles(), loc="center right", fontsize=7,
-                   frameon=False)
-        fig.subplots_adjust(left=0.05, right=0.86, wspace=0.3, hspace=0.3)
-        FigureCanvasAgg(fig)
-        args.figure.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(args.figure)
+        figures.plot_map_grid([[(f"{theory}, {name}, day {maps[(theory, name)][0]}",
+                                 *maps[(theory, name)][1:]) for theory in args.theories]
+                               for name in loads], args.figure, panel_size=(3.0, 3.7),
+                              z_max=25)
         print(f"figure: {args.figure}")
 
 

@@ -76,6 +76,30 @@ def draw_tissue_map(ax, r_nodes, z_nodes, region, fractions, title=None,
         ax.set_title(title, fontsize=9)
 
 
+def plot_map_grid(panels, path, labels: tuple[str, str] = ("y (mm)", "z (mm)"),
+                  z_max: float | None = None, panel_size: tuple[float, float] = (2.8, 2.9)
+                  ) -> Path:
+    """Tissue maps in rows and columns: ``panels[i][j]`` = (title, r_nodes, z_nodes,
+    region, fractions) or None (an empty panel); one legend (the studies' figures)."""
+    rows, cols = len(panels), max(len(p) for p in panels)
+    fig = Figure(figsize=(panel_size[0] * cols + 1.6, panel_size[1] * rows), dpi=110)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for i, row in enumerate(panels):
+        for j in range(cols):
+            ax = axes[i, j]
+            panel = row[j] if j < len(row) else None
+            if panel is None:
+                ax.set_axis_off()
+                continue
+            title, r, z, region, fr = panel
+            draw_tissue_map(ax, r, z, region, fr, title=title, labels=labels)
+            if z_max:
+                ax.set_ylim(0, z_max)
+    fig.legend(handles=tissue_legend_handles(), loc="center right", fontsize=7, frameon=False)
+    fig.subplots_adjust(left=0.05, right=0.86, wspace=0.3, hspace=0.35)
+    return _save(fig, path)
+
+
 def tissue_legend_handles():
     h = [Patch(color=TISSUE_COLOURS[t], label=TISSUE_LABELS[t]) for t in FRACTION_NAMES]
     h += [Patch(color=REGION_COLOURS[geo.CORTEX], label="cortical bone"),
