@@ -85,6 +85,19 @@ def check_load_case(config) -> None:
                           "loading.torque: the model is unloaded")
 
 
+def check_nail(config) -> None:
+    """An intramedullary nail fits the canal, and the marrow origin it removes is not the
+    run's cell origin."""
+    n, g = config.nail, config.geometry
+    if not n.radius < g.cortex_inner_radius:
+        raise ConfigError(f"nail.radius = {n.radius:g} mm: the nail must fit the canal, < "
+                          f"geometry.cortex_inner_radius = {g.cortex_inner_radius:g} mm")
+    if n.removes_marrow_source and config.model.origin == "marrow":
+        raise ConfigError("model.origin = 'marrow' with nail.radius = "
+                          f"{n.radius:g} mm: the nail removes the marrow source; set "
+                          "nail.removes_marrow_source = false to keep it")
+
+
 def check_3d(config) -> None:
     """The keys a 3D run (model.dimension = 3) refuses, one line naming each."""
     for key, bad, why in _NOT_IN_3D:
@@ -312,6 +325,8 @@ class ConfigBase(Section):
         model = getattr(self, "model", None)
         if model is not None and lo is not None:
             check_load_case(self)
+        if getattr(self, "nail", None) is not None and self.nail.radius > 0:
+            check_nail(self)
         if model is not None and getattr(model, "dimension", 2) == 3:
             check_3d(self)
         elif model is not None and model.voxel_size != 1.0:

@@ -28,7 +28,8 @@ class Axisymmetric:
         m, g = config.model, config.geometry
         return geo.build_callus_model(
             geo.CallusDimensions(**config.geometry_dims_dict()), h=m.element_size, level=m.level,
-            far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces))
+            far_field_factor=m.far_field_factor, drained=tuple(g.drained_faces),
+            **nail_options(config))
 
     @staticmethod
     def mechanics(config, geometry, materials):
@@ -71,7 +72,8 @@ class Voxel:
         return build_callus_model_3d(geo.CallusDimensions(**config.geometry_dims_dict()),
                                      m.voxel_size, far_field_factor=m.far_field_factor,
                                      drained=tuple(config.geometry.drained_faces),
-                                     section=section_of(config.loading))
+                                     section=section_of(config.loading),
+                                     **nail_options(config))
 
     @staticmethod
     def mechanics(config, geometry, materials):
@@ -89,6 +91,14 @@ class Voxel:
     def run_day(poro, times, forces, factors):
         """The day's ramp: every configured load times ``factors`` at ``times`` (s)."""
         return poro.run(times, factors)
+
+
+def nail_options(config) -> dict:
+    """The geometry builders' nail keywords from the ``[nail]`` section."""
+    n = config.nail
+    return {"nail_radius": float(n.radius),
+            "marrow_source": not (n.radius > 0 and n.removes_marrow_source),
+            "lock_length": float(n.lock_length) if n.radius > 0 and n.locked else 0.0}
 
 
 def section_of(loading) -> str:

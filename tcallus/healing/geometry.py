@@ -62,6 +62,8 @@ MARROW = 2
 GAP = 3
 INTERNAL_CALLUS = 4
 EXTERNAL_CALLUS = 5
+#: an intramedullary nail (tcallus.healing.nail), when nail.radius > 0
+NAIL = 6
 
 REGION_NAMES: dict[int, str] = {
     VOID: "void",
@@ -70,6 +72,7 @@ REGION_NAMES: dict[int, str] = {
     GAP: "gap",
     INTERNAL_CALLUS: "internal_callus",
     EXTERNAL_CALLUS: "external_callus",
+    NAIL: "nail",
 }
 
 #: Regions where progenitor cells live and diffuse.
@@ -203,14 +206,16 @@ class CallusDimensions:
         return math.pi * (self.cortex_outer_radius ** 2 - self.cortex_inner_radius ** 2)
 
 
-def default_probe_points(dims: CallusDimensions) -> dict[str, tuple[float, float]]:
-    """(r, z) of the three characteristic points of the paper's Figs 7-8 (mm)."""
+def default_probe_points(dims: CallusDimensions,
+                         nail_radius: float = 0.0) -> dict[str, tuple[float, float]]:
+    """(r, z) of the three characteristic points of the paper's Figs 7-8 (mm); with an
+    intramedullary nail the medullary point is mid-way between nail and cortex."""
     ri, ro, rc = dims.cortex_inner_radius, dims.cortex_outer_radius, dims.callus_outer_radius
     zq = dims.gap / 4
     return {
         "external_callus": (0.5 * (ro + rc), zq),
         "gap": (0.5 * (ri + ro), zq),
-        "medullary": (0.5 * ri, zq),
+        "medullary": (0.5 * (nail_radius + ri), zq),
     }
 
 
@@ -355,9 +360,12 @@ def _classify(dims: CallusDimensions, grid: AxisymGrid) -> np.ndarray:
     return classify(dims, *grid.element_centres())
 
 
-def classify(dims: CallusDimensions, rc: np.ndarray, zc: np.ndarray) -> np.ndarray:
+def classify(dims: CallusDimensions, rc: np.ndarray, zc: np.ndarray,
+             nail_radius: float = 0.0, lock_from: float | None = None) -> np.ndarray:
     """Region codes of points at radius ``rc`` and height ``zc`` (mm; element centres in
-    2D, or their radius in 3D, :mod:`tcallus.healing.geometry3d`)."""
+    2D, or their radius in 3D, :mod:`tcallus.healing.geometry3d`); ``nail_radius`` > 0:
+    the nail at r < nail_radius over the whole length (:mod:`tcallus.healing.nail`), and
+    with ``lock_from`` (mm) its locking ring: the whole canal above that height."""
     ri, ro = dims.cortex_inner_radius, dims.cortex_outer_radius
     g = dims.gap / 2
     region = np.full(rc.shape, VOID, dtype=np.int32)
@@ -371,6 +379,10 @@ def classify(dims: CallusDimensions, rc: np.ndarray, zc: np.ndarray) -> np.ndarr
         outer = dims.callus_outer_surface(zc)
         ext = (rc > ro) & (zc < dims.external_callus_half_length) & (rc < outer)
     region[ext] = EXTERNAL_CALLUS
+    if nail_radius > 0:
+        region[rc < nail_radius] = NAIL
+        if lock_from is not None:
+            region[canal & (zc > lock_from)] = NAIL
     return region
 
 
@@ -397,7 +409,9 @@ def _face_nodes(shape_nodes: tuple[int, int], elems: np.ndarray, side: str) -> n
 def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, level: int = 0, *,
                        far_field_factor: float = 2.0,
                        drained: Sequence[str] = DEFAULT_DRAINED,
-                       probes: Mapping[str, tuple[float, float]] | None = None) -> CallusModel:
+                       probes: Mapping[str, tuple[float, float]] | None = None,
+                       nail_radius: float = 0.0, marrow_source: bool = True,
+                       lock_length: float = 0.0) -> CallusModel:
     """Mesh the quarter model.
 
     Parameters
@@ -412,6 +426,10 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     drained : names from :data:`DRAINABLE_FACES` whose nodes get p = 0.
     probes : name -> (r, z) mm of sampling points; default
         :func:`default_probe_points`. Each must fall in an active element.
+    nail_radius : an intramedullary nail at r < nail_radius (mm; 0 = none), on a grid
+        line (:mod:`tcallus.healing.nail`); ``lock_length`` > 0: its locking ring over
+        the last ``lock_length`` mm (on a grid line); ``marrow_source`` False empties the
+        marrow origin (the nail's reaming removes it).
 
     With the defaults (h = 0.5 mm, level 0) the grid has 2,365 active
     elements (the paper's mesh: 2,536).
@@ -431,13 +449,26 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
                              f"{', '.join(DRAINABLE_FACES)}")
     he = float(h) / 2 ** int(level)
 
-    r = graded_axis([0.0, dims.cortex_inner_radius, dims.cortex_outer_radius,
-                     dims.callus_outer_radius], he)
+    nail_radius = float(nail_radius)
+    if not 0.0 <= nail_radius < dims.cortex_inner_radius:
+        raise InputError(f"nail.radius = {_fmt(nail_radius)} mm: must be in [0, "
+                         f"geometry.cortex_inner_radius) = [0, {_fmt(dims.cortex_inner_radius)}) "
+                         "mm (a nail in the canal)")
+    r = graded_axis([0.0, *([nail_radius] if nail_radius > 0 else []), dims.cortex_inner_radius,
+                     dims.cortex_outer_radius, dims.callus_outer_radius], he)
     z = _z_axis(dims, he, he * far_field_factor)
+    lock_from = None
+    if nail_radius > 0 and lock_length > 0:
+        lock_from = dims.model_half_length - float(lock_length)
+        if not lock_from > dims.internal_callus_half_length:
+            raise InputError(f"nail.lock_length = {_fmt(lock_length)} mm: the locking ring "
+                             f"must lie beyond the internal callus, < "
+                             f"{_fmt(dims.model_half_length - dims.internal_callus_half_length)} mm")
+        z = np.unique(np.concatenate([z, [lock_from]]))
     _check_resolution(dims, r, z, he, float(h), int(level))
 
     tmp = AxisymGrid(r, z)
-    region = _classify(dims, tmp)
+    region = classify(dims, *tmp.element_centres(), nail_radius=nail_radius, lock_from=lock_from)
     for code in (CORTEX, MARROW, GAP, INTERNAL_CALLUS, EXTERNAL_CALLUS):
         if not (region == code).any():
             raise InputError(f"grid too coarse: no {REGION_NAMES[code]} element at "
@@ -470,7 +501,9 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
         if not m.any():
             raise InputError(f"grid too coarse: empty {k} cell origin at h/2**level = "
                              f"{_fmt(he)} mm; use a smaller h or higher level")
-    origin["all"] = soft | peri | mar
+    if not marrow_source:
+        origin["marrow"] = np.zeros_like(mar)  # removed by the nail
+    origin["all"] = soft | peri | origin["marrow"]
     for k, codes in HELD_ORIGIN_REGIONS.items():
         origin[k] = np.isin(region, codes)
 
@@ -508,7 +541,7 @@ def build_callus_model(dims: CallusDimensions | None = None, h: float = 0.5, lev
     load_faces[:, -1] = cortex[:, -1]
 
     # probes -----------------------------------------------------------------
-    pts = default_probe_points(dims) if probes is None else dict(probes)
+    pts = default_probe_points(dims, nail_radius) if probes is None else dict(probes)
     model = CallusModel(dims=dims, h=he, level=int(level), grid=grid, region=region,
                         cell_domain=np.isin(region, CELL_REGIONS), origin_masks=origin,
                         load_nodes=load_nodes, load_faces=load_faces, axis_nodes=axis_nodes,

@@ -143,12 +143,15 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                           far_field_factor: float = 2.0,
                           drained: Sequence[str] = geo.DEFAULT_DRAINED,
                           probes: Mapping[str, tuple[float, float]] | None = None,
-                          section: str = "quarter") -> CallusModel3D:
+                          section: str = "quarter", nail_radius: float = 0.0,
+                          marrow_source: bool = True, lock_length: float = 0.0) -> CallusModel3D:
     """Voxelise the callus with spacing ``h`` (mm) near the callus and ``far_field_factor
     * h`` in z beyond it (as the 2D model's z axis), z >= 0; ``section``: the cross-section
     of :data:`SECTIONS` (quarter x, y >= 0; half x >= 0; full); ``drained``:
     names of :data:`~tcallus.healing.geometry.DRAINABLE_FACES`; ``probes``: name -> (r, z)
-    mm (default: the paper's three points), on the y-z section x = 0+ at y = r."""
+    mm (default: the paper's three points), on the y-z section x = 0+ at y = r;
+    ``nail_radius``: an intramedullary nail (mm, 0 = none; a voxel staircase,
+    :mod:`tcallus.healing.nail`), ``marrow_source`` False empties the marrow origin."""
     dims = geo.CallusDimensions() if dims is None else dims
     dims.validate()
     if not h > 0:
@@ -167,7 +170,13 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
     z = geo._z_axis(dims, h, h * far_field_factor)
     full = StructuredGrid((x, y, z))
     X, Y, Z = full.element_centres()
-    region = geo.classify(dims, np.hypot(X, Y), Z)
+    if not 0.0 <= nail_radius < dims.cortex_inner_radius:
+        raise InputError(f"nail.radius = {nail_radius:g} mm: must be in [0, "
+                         f"geometry.cortex_inner_radius) = [0, {dims.cortex_inner_radius:g}) mm")
+    lock_from = (dims.model_half_length - float(lock_length)
+                 if nail_radius > 0 and lock_length > 0 else None)
+    region = geo.classify(dims, np.hypot(X, Y), Z, nail_radius=float(nail_radius),
+                          lock_from=lock_from)
     for code in (geo.CORTEX, geo.MARROW, geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS):
         if not (region == code).any():
             raise InputError(f"grid too coarse: no {geo.REGION_NAMES[code]} voxel at "
@@ -231,7 +240,9 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
         if not m.any():
             raise InputError(f"grid too coarse: empty {k} cell origin at model.voxel_size = "
                              f"{h:g} mm")
-    origin["all"] = soft | peri | mar
+    if not marrow_source:
+        origin["marrow"] = np.zeros_like(mar)  # removed by the nail
+    origin["all"] = soft | peri | origin["marrow"]
     for k, codes in geo.HELD_ORIGIN_REGIONS.items():
         origin[k] = np.isin(region, codes)
 
@@ -242,7 +253,7 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                           surface_nodes=surface, drained_faces=tuple(drained), probes={},
                           probe_points={}, section=section, share=share)
     i0 = section_index(x)
-    pts = geo.default_probe_points(dims) if probes is None else dict(probes)
+    pts = geo.default_probe_points(dims, nail_radius) if probes is None else dict(probes)
     for name, (pr, pz) in pts.items():  # on the y-z section x = 0+, at y = r
         j = int(np.clip(np.searchsorted(y, pr, side="right") - 1, 0, y.size - 2))
         k = int(np.clip(np.searchsorted(z, pz, side="right") - 1, 0, z.size - 2))

@@ -46,6 +46,7 @@ from .cells import CellModel, make_cell_model
 from .discretisation import DIMENSIONS, platen_stiffness
 from .history_row import history_row, region_fractions
 from .materials import REGULATED_REGIONS, TissueHistory, element_materials
+from .nail import apply_nail
 from .regulation import RegulationRule, rule_from_config
 from .stimuli import UNITS as STIMULUS_UNITS
 from .stimuli import Stimuli, check_provided, mechanical_stimuli, rule_velocity
@@ -260,9 +261,9 @@ class HealingSimulation:
             f = self.cells.cell_fraction(state.arrays)
         own = (self.cells.tissue_fractions(state.arrays)  # tissues follow the model's cells
                if hasattr(self.cells, "tissue_fractions") else None)
-        return ElementMaterials(**element_materials(
+        return ElementMaterials(**apply_nail(element_materials(
             self.table, self.region, self.regulated, f, state.history,
-            self.config.regulation.permeability_mixing, own))
+            self.config.regulation.permeability_mixing, own), self.region, self.config.nail))
 
     def _mechanics(self, day: int, mats: ElementMaterials, state: HealingState):
         """The poroelastic ramp with ``mats``; its result (solution at peak load ``x``).

@@ -31,7 +31,7 @@ TISSUE_COLOURS = {
     "mature_bone": "#006d2c",
     "resorbed": "#fff7bc",
 }
-REGION_COLOURS = {geo.CORTEX: "#525252", geo.MARROW: "#fdd49e"}
+REGION_COLOURS = {geo.CORTEX: "#525252", geo.MARROW: "#fdd49e", geo.NAIL: "#7f8c9a"}
 TISSUE_LABELS = {"granulation": "granulation", "fibrous": "fibrous tissue",
                  "cartilage": "cartilage", "immature_bone": "immature bone",
                  "mature_bone": "mature bone", "resorbed": "resorbed"}
@@ -103,7 +103,8 @@ def plot_map_grid(panels, path, labels: tuple[str, str] = ("y (mm)", "z (mm)"),
 def tissue_legend_handles():
     h = [Patch(color=TISSUE_COLOURS[t], label=TISSUE_LABELS[t]) for t in FRACTION_NAMES]
     h += [Patch(color=REGION_COLOURS[geo.CORTEX], label="cortical bone"),
-          Patch(color=REGION_COLOURS[geo.MARROW], label="marrow")]
+          Patch(color=REGION_COLOURS[geo.MARROW], label="marrow"),
+          Patch(color=REGION_COLOURS[geo.NAIL], label="nail")]
     return h
 
 

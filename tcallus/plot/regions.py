@@ -25,6 +25,7 @@ REGION_COLOURS = {
     3: "#e0736a",  # gap
     4: "#f2a7c3",  # internal callus
     5: "#f7b267",  # external callus
+    6: "#7f8c9a",  # intramedullary nail
 }
 _ORIGIN_STYLE = {
     "soft_tissue": ("#1b7837", "////"),

@@ -126,9 +126,11 @@ def cowper_kappa(nu: float, m: float) -> float:
 
 
 def tube_bending(h: float, length: float = 150.0, E: float = 1000.0, nu: float = 0.3,
-                 force: float = 10.0, solver=None) -> dict:
-    """Tip deflection of the voxel tube cantilever against Timoshenko (module docstring)."""
-    g = tube_grid(h, length)
+                 force: float = 10.0, solver=None, r_out: float = R_OUT,
+                 r_in: float = R_IN) -> dict:
+    """Tip deflection of the voxel tube cantilever against Timoshenko (module docstring);
+    ``r_in = 0``: a solid rod (an intramedullary nail)."""
+    g = tube_grid(h, length, r_out, r_in)
     faces, area = g.boundary_faces(2, 1)
     m = _model(g, E, nu, [(faces, area, 0, force / float(area.sum()))], solver)
     (x,) = m.run([1.0], [1.0])
@@ -138,7 +140,7 @@ def tube_bending(h: float, length: float = 150.0, E: float = 1000.0, nu: float =
     tip = float(share @ u[:, 0] / share.sum())
     s = section(g)
     G = E / (2 * (1 + nu))
-    kappa = cowper_kappa(nu, R_IN / R_OUT)
+    kappa = cowper_kappa(nu, r_in / r_out)
     ref = force * length ** 3 / (3 * E * s["I"]) + force * length / (kappa * G * s["A"])
     m.solver.close()
     return {"h": float(np.diff(g.axes[0])[0]), "deflection": tip, "reference": ref,
@@ -146,9 +148,11 @@ def tube_bending(h: float, length: float = 150.0, E: float = 1000.0, nu: float =
 
 
 def tube_torsion(h: float, length: float = 150.0, E: float = 1000.0, nu: float = 0.3,
-                 torque: float = 100.0, solver=None) -> dict:
-    """End rotation of the voxel tube under a torque against T L / (G J_p)."""
-    g = tube_grid(h, length)
+                 torque: float = 100.0, solver=None, r_out: float = R_OUT,
+                 r_in: float = R_IN) -> dict:
+    """End rotation of the voxel tube under a torque against T L / (G J_p); ``r_in = 0``:
+    a solid rod."""
+    g = tube_grid(h, length, r_out, r_in)
     faces, area = g.boundary_faces(2, 1)
     s = section(g)
     X = g.node_coordinates()

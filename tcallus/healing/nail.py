@@ -1,0 +1,72 @@
+"""An intramedullary nail (``[nail]``): a solid rod in the medullary canal, bonded to the
+tissue it touches, removing the marrow cell source by default (paper, Discussion:
+"intramedullary nailing removes the marrow source").
+
+The nail is a region of the model (:data:`tcallus.healing.geometry.NAIL`): the elements
+whose centre lies at r < ``nail.radius`` over the whole model length (a nail runs far
+beyond the callus), in 2D on a grid line at the nail radius, in 3D a voxel staircase.
+It replaces marrow and internal callus there; the internal callus that remains is the
+annulus between nail and cortex. It is not regulated and holds no cells; its material is
+linear elastic and practically impermeable (:data:`NAIL_PERMEABILITY`). The interface is
+bonded (a conforming mesh: nail and tissue share nodes); a sliding interface is not
+built. A locked nail (``nail.locked``, the default) is tied to the cortex by its locking
+screws, smeared into a ring of nail material filling the canal over the last
+``nail.lock_length`` mm of the model's loaded end (the symmetric half model's other
+fragment is its mirror image), so it carries load in parallel with the callus; an
+unlocked nail touches only the marrow and the internal callus.
+
+Units: mm, MPa.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tcallus.config.registry import register_section
+from tcallus.config.schema import Section, param
+
+#: the nail's permeability (mm^4/(N s)): a solid rod, 1e-8 of cortical bone's
+NAIL_PERMEABILITY = 1e-12
+#: the nail's porosity: divides a Darcy flux that is ~0 (no stimulus is read there)
+NAIL_POROSITY = 0.01
+
+
+@register_section("nail")
+@dataclass(frozen=True)
+class NailConfig(Section):
+    """An intramedullary nail (module docstring): radius 0 = none."""
+
+    _prefix = "nail"
+
+    radius: float = param(0.0, "Radius of an intramedullary nail in the canal (0 = none; "
+                          "must be < geometry.cortex_inner_radius): a solid rod over the "
+                          "whole model length, bonded to the tissue it touches.", "mm",
+                          min=0.0)
+    E: float = param(110e3, "Young's modulus of the nail (titanium alloy ~110 GPa; "
+                     "stainless steel ~200 GPa).", "MPa", min=0.0, min_exclusive=True)
+    nu: float = param(0.3, "Poisson's ratio of the nail.", "dimensionless", min=0.0, max=0.49)
+    locked: bool = param(True, "Locking screws tie the nail to the cortex: a ring of nail "
+                         "material fills the canal over the last nail.lock_length mm of the "
+                         "model's loaded end (axisymmetrically smeared screws).")
+    lock_length: float = param(5.0, "Axial extent of the locking ring at the loaded end "
+                               "(nail.locked).", "mm", min=0.0, min_exclusive=True)
+    removes_marrow_source: bool = param(True, "The nail (with the reaming) removes the "
+                                        "marrow cell origin (the paper's Discussion); false "
+                                        "keeps the marrow voxels on the internal callus as a "
+                                        "source.")
+
+
+def apply_nail(materials: dict, region: np.ndarray, nail) -> dict:
+    """The element properties (``E, nu, perm, porosity`` by name, element shape) with the
+    nail's in its region."""
+    from .geometry import NAIL
+
+    if nail.radius <= 0:
+        return materials
+    m = region == NAIL
+    out = dict(materials)
+    for key, value in (("E", nail.E), ("nu", nail.nu), ("perm", NAIL_PERMEABILITY),
+                       ("porosity", NAIL_POROSITY)):
+        out[key] = np.where(m, value, materials[key])
+    return out
