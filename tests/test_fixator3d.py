@@ -97,3 +97,43 @@ def test_a_run_reports_the_fixator_and_the_inert_springs_are_left_out():
 def test_fixator_refusals(keys, match):
     with pytest.raises(ConfigError, match=match):
         Config.default().replace(**keys)
+
+
+def test_displacement_control_reproduces_the_force_controlled_run():
+    """Imposing, step by step, the fragment-end movement of the force-controlled ramp
+    finds that ramp's forces (to 1e-6) and reproduces the movement (to 1e-12)."""
+    m = build_callus_model_3d(geo.CallusDimensions(), H)
+    mech = VoxelMechanics(m, _materials(m), solver=None, stab_factor=0.25, force=1.0)
+    model = mech.model
+    times = np.linspace(0.05, 0.5, 10)
+    forces = 500.0 * times / 0.5
+    states = model.run(times, forces)
+    g = np.zeros((m.grid.n_nodes, 3))
+    g[m.ifs_nodes, 2] = m.ifs_weights
+    gf = g.ravel()[model.u_index]
+    targets = [gf @ x[:model.n_u] for x in states]
+    again, found = model.run_controlled(times, targets, g)
+    np.testing.assert_allclose(found, forces, rtol=1e-6)
+    np.testing.assert_allclose([gf @ x[:model.n_u] for x in again], targets, rtol=1e-12)
+
+
+def test_a_displacement_controlled_day_reports_its_reaction():
+    from tcallus.healing.simulation import HealingSimulation
+
+    cfg = Config.default().replace(**{
+        "model.dimension": 3, "mechanics.kinematics": "small", "model.voxel_size": H,
+        "loading.peak_force": 0.0, "loading.peak_ifm": 0.5})
+    sim = HealingSimulation(cfg)
+    r = sim.advance(sim.initial_state())
+    assert r.ifs == pytest.approx(0.5 / 10.0, rel=1e-9)  # the imposed IFM over the gap
+    assert 100.0 < r.row["reaction_force_n"] < 200.0  # ~500 N x 0.5 / 1.73 mm
+
+
+@pytest.mark.parametrize("keys, match", [
+    ({"model.dimension": 3, "mechanics.kinematics": "small", "loading.peak_ifm": 0.5},
+     r"displacement and force control at once"),
+    ({"loading.peak_ifm": 0.5}, r"loading.peak_ifm = 0.5 mm needs the 3D model"),
+])
+def test_displacement_control_refusals(keys, match):
+    with pytest.raises(ConfigError, match=match):
+        Config.default().replace(**keys)

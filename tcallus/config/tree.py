@@ -62,7 +62,7 @@ def check_load_case(config) -> None:
     """The loads the model of ``model.dimension`` can carry, one line naming the key."""
     lo = config.loading
     if config.model.dimension == 2:
-        for key, unit in (("bending_moment", "N m"), ("torque", "N m"),
+        for key, unit in (("bending_moment", "N m"), ("torque", "N m"), ("peak_ifm", "mm"),
                           ("fixator_bending_stiffness", "N m/rad"),
                           ("fixator_torsional_stiffness", "N m/rad")):
             if getattr(lo, key) != 0.0:
@@ -72,6 +72,16 @@ def check_load_case(config) -> None:
         if lo.peak_force == 0.0:
             raise ConfigError("loading.peak_force = 0: the axisymmetric model has no other "
                               "load (allowed: > 0 N)")
+        return
+    if lo.peak_ifm > 0:
+        if lo.peak_force != 0.0:
+            raise ConfigError(f"loading.peak_ifm = {lo.peak_ifm:g} mm with loading.peak_force "
+                              f"= {lo.peak_force:g} N: displacement and force control at once; "
+                              "set loading.peak_force = 0 (the force is found each step)")
+        if lo.bending_moment != 0.0 or lo.torque != 0.0:
+            raise ConfigError(f"loading.peak_ifm = {lo.peak_ifm:g} mm with a bending moment or "
+                              "a torque: displacement control is built for the axial load "
+                              "only (loading.bending_moment = loading.torque = 0)")
         return
     if lo.torque != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
         raise ConfigError(f"loading.torque = {lo.torque:g} N m with loading.peak_force = "

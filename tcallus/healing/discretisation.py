@@ -85,7 +85,8 @@ class Voxel:
                               bending_moment=L.bending_moment, torque=L.torque,
                               fixator={"axial": L.fixator_axial_stiffness,
                                        "bending": L.fixator_bending_stiffness,
-                                       "torsional": L.fixator_torsional_stiffness})
+                                       "torsional": L.fixator_torsional_stiffness},
+                              peak_ifm=L.peak_ifm)
 
     @staticmethod
     def run_day(poro, times, forces, factors):

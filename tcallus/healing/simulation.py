@@ -340,8 +340,8 @@ class HealingSimulation:
             fixator = self.platen_stiffness * abs(float(res.x[ld]))
             row["fixator_force_n"] = fixator
             row["callus_load_share"] = 1.0 - fixator / float(self._day_forces(day)[-1])
-        if getattr(self.poro, "fixator", None):  # 3D: the fixator's loads and shares
-            row.update(self.poro.fixator_row(res.x, self.config.loading.load_factor(day)))
+        if hasattr(self.poro, "day_row"):  # 3D: the fixator's loads, the reaction
+            row.update(self.poro.day_row(res.x, self.config.loading.load_factor(day)))
         if self.config.loading.schedule_days:  # the load programme's force of the day
             row["peak_force_n"] = float(self._day_forces(day)[-1])
         for route, ok in measures.bridging_routes(fr, self.regulated, self.region).items():

@@ -139,12 +139,16 @@ class VoxelMechanics:
 
     def __init__(self, geometry: CallusModel3D, materials: ElementMaterials, *, solver,
                  stab_factor: float, force: float = 500.0, bending_moment: float = 0.0,
-                 torque: float = 0.0, fixator: dict | None = None):
+                 torque: float = 0.0, fixator: dict | None = None, peak_ifm: float = 0.0):
         self.geometry = geometry
         self.loads = {"force_n": float(force), "bending_moment_nm": float(bending_moment),
                       "torque_nm": float(torque)}
-        self.bc = boundary_conditions(geometry, force=force, bending_moment=bending_moment,
-                                      torque=torque)
+        #: displacement control: the imposed peak IFM (mm, compression positive), 0 = off
+        self.peak_ifm = float(peak_ifm)
+        self.reaction_n = None  # the force found at the last step (displacement control)
+        # under displacement control the load is the unit axial force (1 N), scaled each step
+        self.bc = boundary_conditions(geometry, force=1.0 if self.peak_ifm else force,
+                                      bending_moment=bending_moment, torque=torque)
         #: the fixator's springs that act in this section: (name, full-bone stiffness)
         self.fixator = [(name, k) for name, k in (fixator or {}).items()
                         if k > 0 and name in FIXATOR_SECTIONS[geometry.section]]
@@ -188,7 +192,16 @@ class VoxelMechanics:
             before[0] = int(stats["iterations"])
             return its
 
-        its = self.model.run(times, np.asarray(factors, dtype=float), record=record)
+        factors = np.asarray(factors, dtype=float)
+        if self.peak_ifm:
+            # the fragment end's mean u_z = -IFM / 2 (the other fragment is the mirror image)
+            g = np.zeros((self.geometry.grid.n_nodes, 3))
+            g[self.geometry.ifs_nodes, 2] = self.geometry.ifs_weights
+            states, forces = self.model.run_controlled(times, -0.5 * self.peak_ifm * factors, g)
+            self.reaction_n = float(forces[-1])
+            its = [record(t, x) for t, x in zip(times, states)]
+        else:
+            its = self.model.run(times, factors, record=record)
         x = self._last
         return RampResult(x=x, times=times, iterations=its, newton_iterations=[1] * len(its))
 
@@ -196,9 +209,21 @@ class VoxelMechanics:
     def _last(self) -> np.ndarray:
         return self.model.last_state
 
+    def day_row(self, x: np.ndarray, factor: float) -> dict[str, float]:
+        """History columns of the day's loads: under displacement control the axial force
+        the imposed IFM needed, ``reaction_force_n`` (N, compression positive); with a
+        fixator its loads and the callus's shares (:meth:`fixator_row`)."""
+        out = {}
+        if self.peak_ifm:
+            out["reaction_force_n"] = self.reaction_n
+        if self.fixator:
+            out.update(self.fixator_row(x, factor))
+        return out
+
     def fixator_row(self, x: np.ndarray, factor: float) -> dict[str, float]:
         """The fixator's loads at peak (full bone: N, N m) and the callus's shares of the
-        applied loads (``factor``: the day's peak fraction of the configured loads)."""
+        applied loads (``factor``: the day's peak fraction of the configured loads; under
+        displacement control the axial load is the reaction)."""
         out = {}
         forces = self.model.spring_forces(x) / self.geometry.share  # model -> full bone
         for (name, _), f in zip(self.fixator, forces):
@@ -206,6 +231,8 @@ class VoxelMechanics:
             value = abs(float(f)) * scale
             out[column] = value
             applied = abs(self.loads[load_key]) * factor
+            if self.peak_ifm and load_key == "force_n":
+                applied = abs(self.reaction_n)
             # the callus carries what the fixator does not (nan: no such load applied)
             out[FIXATOR_SHARES[name]] = 1.0 - value / applied if applied > 0 else float("nan")
         return out

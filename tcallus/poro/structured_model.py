@@ -318,6 +318,41 @@ class StructuredPoroModel:
         self.last_state = x
         return out
 
+    def run_controlled(self, times: Sequence[float], targets: Sequence[float],
+                       g: np.ndarray) -> tuple[list, np.ndarray]:
+        """Backward Euler from rest with the load scaled each step so that the
+        generalised displacement ``g . u`` (``g``: over the nodal displacements,
+        (n_nodes, 3)) equals ``targets`` (displacement control); returns the states and
+        the load factors found (the reaction, in units of the unit load). Each step: two
+        solves with the same set-up, x = x_0 + F x_1 (the system is linear)."""
+        gf = np.asarray(g, dtype=float).ravel()[self.u_index]
+        x = np.zeros(self.n_u + self.n_p)
+        t_prev, out, factors = 0.0, [], []
+        unit = np.concatenate([self.unit_load, np.zeros(self.n_p)])
+        x1 = None
+        for t, target in zip(times, targets):
+            dt = float(t) - t_prev
+            if not dt > 0:
+                raise ValueError(f"StructuredPoroModel.run_controlled: times must increase "
+                                 f"(dt = {dt})")
+            ready = self._prepared
+            if (x1 is None or ready is None or ready[0] is not self.solver
+                    or ready[1] != self.version or abs(ready[2] - dt) > 1e-12 * dt):
+                self.solver.prepare(self.step_system(dt))
+                self._prepared = (self.solver, self.version, dt)
+                self._woodbury = self._spring_correction()
+                x1 = self._solve_with_springs(unit)  # the response to the unit load
+            u, p = x[:self.n_u], x[self.n_u:]
+            x0 = self._solve_with_springs(np.concatenate([np.zeros(self.n_u),
+                                                          -(self.Qf.T @ u) - self._LM @ p]))
+            F = (float(target) - gf @ x0[:self.n_u]) / (gf @ x1[:self.n_u])
+            x = x0 + F * x1
+            out.append(x.copy())
+            factors.append(F)
+            t_prev = float(t)
+        self.last_state = x
+        return out, np.array(factors)
+
     def _spring_correction(self):
         """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs for the prepared
         step matrix A, G = [g; 0] per spring; None without springs (one extra solve per
