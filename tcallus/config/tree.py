@@ -63,6 +63,7 @@ def check_load_case(config) -> None:
     lo = config.loading
     if config.model.dimension == 2:
         for key, unit in (("bending_moment", "N m"), ("torque", "N m"), ("peak_ifm", "mm"),
+                          ("shear_force", "N"),
                           ("fixator_bending_stiffness", "N m/rad"),
                           ("fixator_torsional_stiffness", "N m/rad")):
             if getattr(lo, key) != 0.0:
@@ -78,11 +79,18 @@ def check_load_case(config) -> None:
             raise ConfigError(f"loading.peak_ifm = {lo.peak_ifm:g} mm with loading.peak_force "
                               f"= {lo.peak_force:g} N: displacement and force control at once; "
                               "set loading.peak_force = 0 (the force is found each step)")
-        if lo.bending_moment != 0.0 or lo.torque != 0.0:
-            raise ConfigError(f"loading.peak_ifm = {lo.peak_ifm:g} mm with a bending moment or "
-                              "a torque: displacement control is built for the axial load "
-                              "only (loading.bending_moment = loading.torque = 0)")
+        if lo.bending_moment != 0.0 or lo.torque != 0.0 or lo.shear_force != 0.0:
+            raise ConfigError(f"loading.peak_ifm = {lo.peak_ifm:g} mm with a bending moment, "
+                              "a torque or a shear force: displacement control is built for "
+                              "the axial load only")
         return
+    if lo.shear_force != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
+        raise ConfigError(f"loading.shear_force = {lo.shear_force:g} N with loading.peak_force "
+                          f"= {lo.peak_force:g} N and loading.bending_moment = "
+                          f"{lo.bending_moment:g} N m: shear is antisymmetric about the "
+                          "fracture plane and axial load and bending symmetric, so together "
+                          "they need the full-length model, which is not built; set "
+                          "loading.peak_force = 0 and loading.bending_moment = 0 for shear")
     if lo.torque != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
         raise ConfigError(f"loading.torque = {lo.torque:g} N m with loading.peak_force = "
                           f"{lo.peak_force:g} N and loading.bending_moment = "
@@ -90,9 +98,10 @@ def check_load_case(config) -> None:
                           "fracture plane and axial load and bending symmetric, so together "
                           "they need the full-length model, which is not built; set "
                           "loading.peak_force = 0 and loading.bending_moment = 0 for torsion")
-    if lo.peak_force == 0.0 and lo.bending_moment == 0.0 and lo.torque == 0.0:
-        raise ConfigError("loading.peak_force = 0 with no loading.bending_moment or "
-                          "loading.torque: the model is unloaded")
+    if (lo.peak_force == 0.0 and lo.bending_moment == 0.0 and lo.torque == 0.0
+            and lo.shear_force == 0.0):
+        raise ConfigError("loading.peak_force = 0 with no loading.bending_moment, "
+                          "loading.torque or loading.shear_force: the model is unloaded")
 
 
 def check_nail(config) -> None:

@@ -73,6 +73,8 @@ class Voxel:
                                      m.voxel_size, far_field_factor=m.far_field_factor,
                                      drained=tuple(config.geometry.drained_faces),
                                      section=section_of(config.loading),
+                                     antisymmetric=(config.loading.torque != 0.0
+                                                    or config.loading.shear_force != 0.0),
                                      **nail_options(config))
 
     @staticmethod
@@ -86,7 +88,7 @@ class Voxel:
                               fixator={"axial": L.fixator_axial_stiffness,
                                        "bending": L.fixator_bending_stiffness,
                                        "torsional": L.fixator_torsional_stiffness},
-                              peak_ifm=L.peak_ifm)
+                              peak_ifm=L.peak_ifm, shear_force=L.shear_force)
 
     @staticmethod
     def run_day(poro, times, forces, factors):
@@ -105,10 +107,11 @@ def nail_options(config) -> dict:
 def section_of(loading) -> str:
     """The 3D model's symmetry reduction for the load case (docs/model.md, "The callus in
     3D"): the quarter x, y >= 0 for the axial force, the half x >= 0 with a bending
-    moment about x, the full cross-section for a torque (all z >= 0)."""
+    moment about x or a shear force along y, the full cross-section for a torque (all z
+    >= 0; antisymmetric about z = 0 with a torque or a shear force)."""
     if loading.torque != 0.0:
         return "full"
-    return "half" if loading.bending_moment != 0.0 else "quarter"
+    return "half" if loading.bending_moment != 0.0 or loading.shear_force != 0.0 else "quarter"
 
 
 #: model.dimension -> the builders of its geometry and mechanics

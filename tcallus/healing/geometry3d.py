@@ -60,6 +60,7 @@ class CallusModel3D:
     ifs_weights: np.ndarray | None = None    # of ifs_nodes: the end's area shares (sum 1)
     section: str = "quarter"                 # the cross-section (SECTIONS)
     share: float = 0.25                      # of the full bone's load the model carries
+    antisymmetric: bool = False              # about z = 0 (torsion, shear): the movements
 
     def interfragmentary_strain(self, u_z: np.ndarray) -> float:
         """Mean axial displacement of the fragment end over gap/2 (``u_z`` nodal, mm,
@@ -69,13 +70,15 @@ class CallusModel3D:
                      / (0.5 * self.dims.gap))
 
     def healing_strain(self, nodal: Mapping[str, np.ndarray]) -> float:
-        """The IFS the healing test reads: the axial IFS (compression positive); for the
-        full section (torsion) the interfragmentary shear strain, the relative rotation of
-        the fragment ends (rad) x the cortex's mid radius / the gap."""
-        if self.section == "full":
+        """The IFS the healing test reads: the axial IFS (compression positive); about an
+        antisymmetric fracture plane (torsion, shear) the interfragmentary shear strain,
+        the largest relative tangential movement at the cortex's mid radius (the relative
+        rotation (rad) x the mid radius + the relative shear displacement) / the gap."""
+        if self.antisymmetric:
             r_mid = 0.5 * (self.dims.cortex_inner_radius + self.dims.cortex_outer_radius)
-            angle = np.radians(abs(self.movements(nodal)["torsion_angle_deg"]))
-            return float(angle * r_mid / self.dims.gap)
+            mv = self.movements(nodal)
+            angle = np.radians(abs(mv.get("torsion_angle_deg", 0.0)))
+            return float((angle * r_mid + abs(mv.get("ifm_shear_mm", 0.0))) / self.dims.gap)
         return -self.interfragmentary_strain(nodal["u_z"])
 
     def movements(self, nodal: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -93,7 +96,10 @@ class CallusModel3D:
         x, y = xyz[:, 0], xyz[:, 1]
         w = self.ifs_weights
         out = {}
-        if self.section == "half":
+        if self.antisymmetric:  # the fragments move opposite ways: twice the end's motion
+            out["ifm_shear_mm"] = float(2.0 * (w @ u[:, 1]))
+            out["ifs_axial"] = float(-(w @ u[:, 2]) / (0.5 * self.dims.gap))
+        if self.section == "half" and not self.antisymmetric:
             A = np.stack([np.ones_like(y), y], axis=1) * np.sqrt(w)[:, None]
             (_, slope), *_ = np.linalg.lstsq(A, u[:, 2] * np.sqrt(w), rcond=None)
             out["bending_angle_deg"] = float(np.degrees(2.0 * slope))
@@ -102,7 +108,6 @@ class CallusModel3D:
         if self.section == "full":
             theta = np.sum(w * (x * u[:, 1] - y * u[:, 0])) / np.sum(w * (x ** 2 + y ** 2))
             out["torsion_angle_deg"] = float(np.degrees(2.0 * theta))
-            out["ifs_axial"] = float(-(w @ u[:, 2]) / (0.5 * self.dims.gap))
         return out
 
     def mask(self, *codes: int) -> np.ndarray:
@@ -144,7 +149,8 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                           drained: Sequence[str] = geo.DEFAULT_DRAINED,
                           probes: Mapping[str, tuple[float, float]] | None = None,
                           section: str = "quarter", nail_radius: float = 0.0,
-                          marrow_source: bool = True, lock_length: float = 0.0) -> CallusModel3D:
+                          marrow_source: bool = True, lock_length: float = 0.0,
+                          antisymmetric: bool = False) -> CallusModel3D:
     """Voxelise the callus with spacing ``h`` (mm) near the callus and ``far_field_factor
     * h`` in z beyond it (as the 2D model's z axis), z >= 0; ``section``: the cross-section
     of :data:`SECTIONS` (quarter x, y >= 0; half x >= 0; full); ``drained``:
@@ -251,7 +257,8 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                           load_areas=load_areas, ifs_nodes=ifs_nodes, ifs_weights=ifs_weights,
                           cell_domain=np.isin(region, geo.CELL_REGIONS), origin_masks=origin,
                           surface_nodes=surface, drained_faces=tuple(drained), probes={},
-                          probe_points={}, section=section, share=share)
+                          probe_points={}, section=section, share=share,
+                          antisymmetric=bool(antisymmetric or section == "full"))
     i0 = section_index(x)
     pts = geo.default_probe_points(dims, nail_radius) if probes is None else dict(probes)
     for name, (pr, pz) in pts.items():  # on the y-z section x = 0+, at y = r

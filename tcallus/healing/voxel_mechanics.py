@@ -26,21 +26,25 @@ NODAL_NAMES = ("u_x", "u_y", "u_z", "p")
 
 
 def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment: float,
-                        torque: float) -> StructuredBC:
+                        torque: float, shear_force: float = 0.0) -> StructuredBC:
     """The model's supports and loads (module docstring), the loads at their peak: the
     axial ``force`` (N, compressive, of the full bone), the ``bending_moment`` about x and
-    the ``torque`` about z (N m) as tractions on the cortex end, each the model's share
-    of the full bone's (:attr:`CallusModel3D.share`) through the areas and moments of the
-    voxelised end (exact for the Q1 face loads: the nodal moments equal the faces').
+    the ``torque`` about z (N m), the transverse ``shear_force`` along y (N) as tractions
+    on the cortex end, each the model's share of the full bone's
+    (:attr:`CallusModel3D.share`) through the areas and moments of the voxelised end
+    (exact for the Q1 face loads: the nodal moments equal the faces').
 
     z = 0: symmetric (u_z = 0) for the axial force and bending; antisymmetric for torsion
-    (u_x = u_y = 0 and p = 0, u_z free: the fracture plane does not turn, the fragments
-    rotate opposite ways), with u_z = 0 at three nodes on the axis lines of the plane
-    (x = 0 or y = 0, where the warping of the 4-fold symmetric section vanishes) against
-    the rigid translation and tilts that the plane leaves free. x = 0 (quarter, half):
-    u_x = 0; y = 0 (quarter): u_y = 0; the half model's translation along y: u_y = 0 at
-    the node on the bone axis of the fracture plane. No rigid motion is left free
-    (tested)."""
+    and shear (u_x = u_y = 0 and p = 0, u_z free: the fracture plane does not move
+    sideways or turn, the fragments move opposite ways). Torsion alone: u_z = 0 at three
+    nodes on the axis lines of the plane (x = 0 or y = 0, where the warping of the 4-fold
+    symmetric section vanishes) against the rigid translation and tilts that the plane
+    leaves free. Shear: the loaded cortex end is guided (its u_z one shared unknown: it
+    moves along the axis but cannot tilt, as held by a fixator's pins) and u_z = 0 at the
+    axis node of the fracture plane (whose sections rotate under shear, so no further u_z
+    is held). x = 0 (quarter, half): u_x = 0; y = 0
+    (quarter): u_y = 0; the half model's translation along y in bending: u_y = 0 at the
+    node on the bone axis of the fracture plane. No rigid motion is left free (tested)."""
     g = geometry.grid
     faces, areas = geometry.load_faces, geometry.load_areas
     xyz = g.node_coordinates()
@@ -54,25 +58,57 @@ def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment
         tractions.append((faces, areas, 2, 1e3 * float(bending_moment) * yf / I_x))
     fixed = {(2, 0): (2,)}
     drained_nodes = geometry.drained_nodes.copy()
-    fixed_nodes = []
+    fixed_nodes, tied = [], []
+    if torque or shear_force:
+        fixed = {(2, 0): (0, 1)}
+        drained_nodes |= g.boundary_nodes(2, 0)
     if torque:
         J = float(np.sum(areas * (xf ** 2 + yf ** 2))) / share  # polar, of the full end
         tau = 1e3 * float(torque) / J
         tractions += [(faces, areas, 0, -tau * yf), (faces, areas, 1, tau * xf)]
-        fixed = {(2, 0): (0, 1)}
-        drained_nodes |= g.boundary_nodes(2, 0)
+    if shear_force:
+        tractions.append((faces, areas, 1, float(shear_force) * share / float(areas.sum())))
+        fixed_nodes = [(_axis_line_nodes(g)[0], 2)]
+        end = np.unique(faces)  # guided: the cortex end's u_z one unknown (it cannot tilt)
+        tied = [np.stack([end, np.full(end.size, 2)], axis=1)]
+    elif torque:
         fixed_nodes = [(n, 2) for n in _axis_line_nodes(g)]
     if geometry.grid.axes[0][0] >= 0:
         fixed[(0, 0)] = (0,)
     if geometry.grid.axes[1][0] >= 0:
         fixed[(1, 0)] = (1,)
-    elif not torque:
+    elif not (torque or shear_force):
         # the half model: only the fracture plane's u_z and the x = 0 plane's u_x hold it,
         # so its translation along y is free; one node's u_y holds it (no load along y,
         # so it takes no force)
         fixed_nodes = [(_axis_line_nodes(g)[0], 1)]
     return StructuredBC(fixed=fixed, drained_nodes=drained_nodes, face_tractions=tractions,
-                        fixed_nodes=fixed_nodes)
+                        fixed_nodes=fixed_nodes, tied=tied)
+
+
+def end_motion(grid, faces: np.ndarray, areas: np.ndarray, kind: str) -> np.ndarray:
+    """The vector g (n_nodes, 3) with g . u = a mean motion of the end faces
+    (area-weighted): ``u_z`` (mean axial displacement), ``u_y`` (mean displacement along
+    y), ``rot_x`` (rotation about x: the slope of u_z in y), ``rot_y`` (about y: minus
+    the slope of u_z in x), ``rot_z`` (about z, mm^-1)."""
+    w = np.zeros(grid.n_nodes)
+    np.add.at(w, faces.ravel(), np.repeat(areas / 4.0, 4))
+    w /= w.sum()
+    X = grid.node_coordinates()
+    vec = np.zeros((grid.n_nodes, 3))
+    if kind in ("u_z", "u_y"):
+        vec[:, 2 if kind == "u_z" else 1] = w
+    elif kind in ("rot_x", "rot_y"):
+        c = X[:, 1] if kind == "rot_x" else X[:, 0]
+        c = c - w @ c
+        vec[:, 2] = (1.0 if kind == "rot_x" else -1.0) * w * c / np.sum(w * c ** 2)
+    elif kind == "rot_z":
+        x, y = X[:, 0], X[:, 1]
+        r2 = np.sum(w * (x ** 2 + y ** 2))
+        vec[:, 0], vec[:, 1] = -w * y / r2, w * x / r2
+    else:
+        raise ValueError(f"end motion {kind!r}; allowed: u_z, u_y, rot_x, rot_y, rot_z")
+    return vec
 
 
 #: fixator spring -> the sections where its motion is free (elsewhere symmetry holds it)
@@ -88,30 +124,15 @@ FIXATOR_SHARES = {"axial": "callus_load_share", "bending": "callus_moment_share"
 
 def fixator_spring(geometry: CallusModel3D, name: str, stiffness: float):
     """The model's spring of a fixator (full-bone ``stiffness``: N/mm axial, N m/rad
-    bending and torsional) on the loaded cortex end's mean motion (area-weighted): the mean
-    axial displacement, the rotation about x (the slope of u_z in y) or about z. Pin to pin
-    the fixator spans both fragments, twice the end's motion, and the model holds its
-    share of the section: k_model = 2 x share x k (x 1e3 for N m -> N mm)."""
-    g = geometry.grid
-    faces, areas = geometry.load_faces, geometry.load_areas
-    w = np.zeros(g.n_nodes)
-    np.add.at(w, faces.ravel(), np.repeat(areas / 4.0, 4))
-    w /= w.sum()
-    X = g.node_coordinates()
-    vec = np.zeros((g.n_nodes, 3))
-    if name == "axial":
-        vec[:, 2] = w
-        k = float(stiffness)
-    elif name == "bending":
-        y = X[:, 1] - w @ X[:, 1]
-        vec[:, 2] = w * y / np.sum(w * y ** 2)
-        k = 1e3 * float(stiffness)
-    else:  # torsional
-        x, y = X[:, 0], X[:, 1]
-        r2 = np.sum(w * (x ** 2 + y ** 2))
-        vec[:, 0], vec[:, 1] = -w * y / r2, w * x / r2
-        k = 1e3 * float(stiffness)
-    return vec, 2.0 * geometry.share * k
+    bending and torsional) on the loaded cortex end's mean motion (area-weighted,
+    :func:`end_motion`): the mean axial displacement, the rotation about x (the slope of
+    u_z in y) or about z. Pin to pin the fixator spans both fragments, twice the end's
+    motion, and the model holds its share of the section: k_model = 2 x share x k (x 1e3
+    for N m -> N mm)."""
+    kind, unit = {"axial": ("u_z", 1.0), "bending": ("rot_x", 1e3),
+                  "torsional": ("rot_z", 1e3)}[name]
+    vec = end_motion(geometry.grid, geometry.load_faces, geometry.load_areas, kind)
+    return vec, 2.0 * geometry.share * unit * float(stiffness)
 
 
 def _axis_line_nodes(grid) -> list[int]:
@@ -139,16 +160,18 @@ class VoxelMechanics:
 
     def __init__(self, geometry: CallusModel3D, materials: ElementMaterials, *, solver,
                  stab_factor: float, force: float = 500.0, bending_moment: float = 0.0,
-                 torque: float = 0.0, fixator: dict | None = None, peak_ifm: float = 0.0):
+                 torque: float = 0.0, fixator: dict | None = None, peak_ifm: float = 0.0,
+                 shear_force: float = 0.0):
         self.geometry = geometry
         self.loads = {"force_n": float(force), "bending_moment_nm": float(bending_moment),
-                      "torque_nm": float(torque)}
+                      "torque_nm": float(torque), "shear_force_n": float(shear_force)}
         #: displacement control: the imposed peak IFM (mm, compression positive), 0 = off
         self.peak_ifm = float(peak_ifm)
         self.reaction_n = None  # the force found at the last step (displacement control)
         # under displacement control the load is the unit axial force (1 N), scaled each step
         self.bc = boundary_conditions(geometry, force=1.0 if self.peak_ifm else force,
-                                      bending_moment=bending_moment, torque=torque)
+                                      bending_moment=bending_moment, torque=torque,
+                                      shear_force=shear_force)
         #: the fixator's springs that act in this section: (name, full-bone stiffness)
         self.fixator = [(name, k) for name, k in (fixator or {}).items()
                         if k > 0 and name in FIXATOR_SECTIONS[geometry.section]]

@@ -35,6 +35,12 @@ class LoadingConfig(Section):
         "Applied as the beam-theory traction M y / I on the voxelised cortex end (St Venant: "
         "the callus sees the resultant); the model is the half x >= 0.", "N m", min=-1e3,
         max=1e3)
+    shear_force: float = param(
+        0.0, "3D model: transverse shear force along y on the loaded cortex end (uniform "
+        "traction), ramped as the axial force; the end is guided (its rotation held, as by "
+        "a fixator's pins); the model is the half x >= 0, antisymmetric about the fracture "
+        "plane, so it takes no axial force or bending moment with it.", "N", min=-1e4,
+        max=1e4)
     torque: float = param(
         0.0, "3D model: torsional moment about the bone axis z on the loaded cortex end, "
         "ramped as the axial force (traction T r / J tangential to the voxelised end); the "

@@ -54,6 +54,12 @@ class StructuredBC:
     #: (n_nodes, 3); stiffness k), energy k q^2 / 2 (an external fixator on the loaded end's
     #: mean motion); applied by the Woodbury identity, the step matrix stays sparse
     springs: Sequence[tuple[np.ndarray, float]] = ()
+    #: exact constraints g . u = 0 (g over the nodal displacements, (n_nodes, 3)): a guided
+    #: end's held mean rotation; applied with the springs (zero compliance)
+    constraints: Sequence[np.ndarray] = ()
+    #: groups of nodal displacement components that share one unknown (each an (n, 2)
+    #: array of (node, component)): a rigid end plate's common u_z, say
+    tied: Sequence[np.ndarray] = ()
 
 
 class StructuredPoroModel:
@@ -192,6 +198,14 @@ class StructuredPoroModel:
             free_p &= ~g.boundary_nodes(axis, side)
         if self.bc.drained_nodes is not None:
             free_p &= ~np.asarray(self.bc.drained_nodes, dtype=bool)
+        # tied groups: the first free component of each carries the group's unknown
+        follower = np.full(3 * g.n_nodes, -1, dtype=np.int64)  # tied dof -> its leader dof
+        for group in self.bc.tied:
+            dofs = 3 * np.asarray(group)[:, 0] + np.asarray(group)[:, 1]
+            dofs = dofs[free_u[dofs]]
+            if dofs.size > 1:
+                follower[dofs[1:]] = dofs[0]
+                free_u[dofs[1:]] = False
         self.u_index = np.flatnonzero(free_u)
         self.p_index = np.flatnonzero(free_p)
         F = np.zeros(3 * g.n_nodes)
@@ -205,18 +219,29 @@ class StructuredPoroModel:
                 v = np.repeat(np.broadcast_to(np.asarray(value, dtype=float),
                                               (faces.shape[0],)), faces.shape[1])
                 np.add.at(F, 3 * faces.ravel() + int(comp), v * share)
-        self.unit_load = F[self.u_index]
-        self.spring_vectors = np.array([np.asarray(g, dtype=float).ravel()[self.u_index]
-                                        for g, _ in self.bc.springs]).reshape(-1, self.u_index.size)
+        # every nodal displacement component's unknown (-1: prescribed), the tied ones
+        # their leader's
+        u_dofs = np.full(3 * g.n_nodes, -1, dtype=np.int64)
+        u_dofs[self.u_index] = np.arange(self.u_index.size)
+        tied = np.flatnonzero(follower >= 0)
+        u_dofs[tied] = u_dofs[follower[tied]]
+        self._u_dofs = u_dofs
+        self.unit_load = self.to_unknowns(F)
+        self.spring_vectors = np.array([self.to_unknowns(g) for g, _ in self.bc.springs]
+                                       ).reshape(-1, self.u_index.size)
         self.spring_stiffness = np.array([float(k) for _, k in self.bc.springs])
         if np.any(~(self.spring_stiffness > 0)) or not np.all(np.isfinite(self.spring_stiffness)):
             raise ValueError("StructuredBC.springs: stiffnesses must be finite and > 0")
+        # the Woodbury block: the springs, then the constraints (compliance 0)
+        cons = [self.to_unknowns(g) for g in self.bc.constraints]
+        self._woodbury_vectors = np.concatenate(
+            [self.spring_vectors, np.array(cons).reshape(-1, self.u_index.size)])
+        self._woodbury_compliance = np.concatenate([1.0 / self.spring_stiffness,
+                                                    np.zeros(len(cons))])
         ui, pi = self.u_index, self.p_index
         # the node grid behind the unknowns, for the direct solver's nested dissection:
         # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
         node_dofs = np.full((g.n_nodes, 4), -1, dtype=np.int64)
-        u_dofs = np.full(3 * g.n_nodes, -1, dtype=np.int64)
-        u_dofs[ui] = np.arange(ui.size)
         node_dofs[:, :3] = u_dofs.reshape(-1, 3)
         node_dofs[pi, 3] = ui.size + np.arange(pi.size)
         self.hints = GridHints(axes=tuple(g.axes), node_dofs=node_dofs, active=nodes)
@@ -226,6 +251,13 @@ class StructuredPoroModel:
         en = g.element_nodes()[g.active.ravel()]
         self._element_dofs = np.concatenate([u_dofs[(3 * en[:, :, None] + np.arange(3))
                                                     .reshape(-1, 24)], p_dofs[en]], axis=1)
+
+    def to_unknowns(self, nodal: np.ndarray) -> np.ndarray:
+        """A nodal displacement-sized vector (loads, or the g of g . u; (n_nodes, 3) or
+        flat) on the displacement unknowns: summed over the components that share one."""
+        v = np.asarray(nodal, dtype=float).ravel()
+        ok = self._u_dofs >= 0
+        return np.bincount(self._u_dofs[ok], weights=v[ok], minlength=self.u_index.size)
 
     @property
     def n_u(self) -> int:
@@ -325,7 +357,7 @@ class StructuredPoroModel:
         (n_nodes, 3)) equals ``targets`` (displacement control); returns the states and
         the load factors found (the reaction, in units of the unit load). Each step: two
         solves with the same set-up, x = x_0 + F x_1 (the system is linear)."""
-        gf = np.asarray(g, dtype=float).ravel()[self.u_index]
+        gf = self.to_unknowns(g)
         x = np.zeros(self.n_u + self.n_p)
         t_prev, out, factors = 0.0, [], []
         unit = np.concatenate([self.unit_load, np.zeros(self.n_p)])
@@ -354,15 +386,17 @@ class StructuredPoroModel:
         return out, np.array(factors)
 
     def _spring_correction(self):
-        """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs for the prepared
-        step matrix A, G = [g; 0] per spring; None without springs (one extra solve per
-        spring and set-up)."""
-        if not self.spring_vectors.shape[0]:
+        """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs and constraints
+        (compliance 0: the Lagrange multipliers eliminated) for the prepared step matrix
+        A, G = [g; 0] per spring; None without either (one extra solve per spring or
+        constraint and set-up)."""
+        V = self._woodbury_vectors
+        if not V.shape[0]:
             return None
-        G = np.zeros((self.n_u + self.n_p, self.spring_vectors.shape[0]))
-        G[:self.n_u] = self.spring_vectors.T
+        G = np.zeros((self.n_u + self.n_p, V.shape[0]))
+        G[:self.n_u] = V.T
         Z = np.stack([self.solver.solve(G[:, i]) for i in range(G.shape[1])], axis=1)
-        cap = np.diag(1.0 / self.spring_stiffness) + G[:self.n_u].T @ Z[:self.n_u]
+        cap = np.diag(self._woodbury_compliance) + G[:self.n_u].T @ Z[:self.n_u]
         return Z, np.linalg.inv(cap)
 
     def _solve_with_springs(self, rhs: np.ndarray) -> np.ndarray:
@@ -371,7 +405,7 @@ class StructuredPoroModel:
         if self._woodbury is None:
             return x
         Z, cap = self._woodbury
-        return x - Z @ (cap @ (self.spring_vectors @ x[:self.n_u]))
+        return x - Z @ (cap @ (self._woodbury_vectors @ x[:self.n_u]))
 
     def spring_forces(self, x: np.ndarray) -> np.ndarray:
         """Each spring's generalised force k q (N, or N mm for a rotation) in the state x."""
@@ -420,7 +454,8 @@ class StructuredPoroModel:
         """(u (n_nodes, 3), p (n_nodes,)) with the fixed and drained values (0) filled in."""
         g = self.grid
         u = np.zeros(3 * g.n_nodes)
-        u[self.u_index] = x[:self.n_u]
+        ok = self._u_dofs >= 0
+        u[ok] = x[:self.n_u][self._u_dofs[ok]]
         p = np.zeros(g.n_nodes)
         p[self.p_index] = x[self.n_u:]
         return u.reshape(-1, 3), p

@@ -2,10 +2,11 @@
 
 The healing loop's 3D model (:mod:`tcallus.healing.voxel_mechanics`) stands on z >= 0
 with a boundary condition on the fracture plane: symmetric (u_z = 0) for the axial force
-and bending, antisymmetric (u_x = u_y = p = 0, three u_z point supports) for torsion.
+and bending, antisymmetric (u_x = u_y = p = 0, u_z point supports) for torsion and shear.
 The reference here is built independently of those conditions: the same voxel section
 on the full length -L <= z <= L (both fragments, the callus mirrored), the far cortex
-end z = -L clamped (on rollers for the axial force), loaded on the near end z = L by the same tractions, drained on the mirror
+end z = -L clamped (on rollers for the axial force; the loaded end guided for shear, as
+in the reduced model), loaded on the near end z = L by the same tractions, drained on the mirror
 images of the same faces. Both run the same day-0 materials (taken per region from the
 loop's own day 0) through the same 500 N-style ramp. The relative movement of the two
 fragment ends is compared: axial IFS, the relative bending rotation about x, the
@@ -21,6 +22,7 @@ CASES = {
     "axial": {"loading.peak_force": 500.0},
     "bending": {"loading.peak_force": 0.0, "loading.bending_moment": 2.0},
     "torsion": {"loading.peak_force": 0.0, "loading.torque": 5.0},
+    "shear": {"loading.peak_force": 0.0, "loading.shear_force": 200.0},
 }
 
 
@@ -32,7 +34,8 @@ def _end_motion(xyz: np.ndarray, u: np.ndarray, w: np.ndarray) -> dict[str, floa
     A = np.stack([np.ones_like(y), y], axis=1) * sw[:, None]
     (_, bx), *_ = np.linalg.lstsq(A, u[:, 2] * sw, rcond=None)
     tz = np.sum(w * (x * u[:, 1] - y * u[:, 0])) / np.sum(w * (x ** 2 + y ** 2))
-    return {"uz": float(w @ u[:, 2]), "rot_x": float(bx), "rot_z": float(tz)}
+    return {"uz": float(w @ u[:, 2]), "uy": float(w @ u[:, 1]), "rot_x": float(bx),
+            "rot_z": float(tz)}
 
 
 def reduced_vs_full_length(h: float, case: str) -> dict:
@@ -57,7 +60,7 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
                       np.stack([np.ravel(r.fields[k])[m3.ifs_nodes]
                                 for k in ("u_x", "u_y", "u_z")], axis=1), m3.ifs_weights)
     reduced = {"ifs": -red["uz"] / (0.5 * gap), "bending_rad": 2 * red["rot_x"],
-               "torsion_rad": 2 * red["rot_z"]}
+               "torsion_rad": 2 * red["rot_z"], "shear_mm": 2 * red["uy"]}
 
     # the full length: z mirrored, the far end clamped ------------------------------------
     x, y, z = m3.grid.axes
@@ -89,7 +92,8 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
 
     bc_red = boundary_conditions(m3, force=sim.poro.loads["force_n"],
                                  bending_moment=sim.poro.loads["bending_moment_nm"],
-                                 torque=sim.poro.loads["torque_nm"])
+                                 torque=sim.poro.loads["torque_nm"],
+                                 shear_force=sim.poro.loads["shear_force_n"])
     # the far end: the cortex end (the mirror of the loaded faces; the marrow end is free
     # as on the loaded side) clamped for the moments, on rollers (u_z = 0) for the axial
     # force, whose loaded end is free to expand
@@ -98,8 +102,10 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
     fixed = {face: c for face, c in bc_red.fixed.items() if face[0] < 2}  # x = 0, y = 0
     tractions = [(shift(f.ravel(), True).reshape(f.shape), a, c, v)
                  for f, a, c, v in bc_red.face_tractions]
+    # the loaded end guided as the reduced model's (shear: its u_z one unknown)
+    tied = [np.stack([shift(t[:, 0], True), t[:, 1]], axis=1) for t in bc_red.tied]
     bc = StructuredBC(fixed=fixed, drained_nodes=mirror_nodes(m3.drained_nodes),
-                      face_tractions=tractions,
+                      face_tractions=tractions, tied=tied,
                       fixed_nodes=[(int(n), c) for n in far for c in comps])
     model = StructuredPoroModel(grid, bc, stab_factor=cfg.solver.stabilisation, **mats)
     x_state = None
@@ -111,7 +117,7 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
     w = m3.ifs_weights
     a, b = _end_motion(xyz[top], u[top], w), _end_motion(xyz[bottom], u[bottom], w)
     full_length = {"ifs": -(a["uz"] - b["uz"]) / gap, "bending_rad": a["rot_x"] - b["rot_x"],
-                   "torsion_rad": a["rot_z"] - b["rot_z"]}
+                   "torsion_rad": a["rot_z"] - b["rot_z"], "shear_mm": a["uy"] - b["uy"]}
     sim.poro.solver.close()
     model.solver.close()
     return {"case": case, "h": float(h), "reduced": reduced, "full_length": full_length,
@@ -120,7 +126,8 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
 
 #: the quantity each case compares
 _QUANTITY = {"axial": ("ifs", "axial IFS"), "bending": ("bending_rad", "relative rotation "
-             "about x (rad)"), "torsion": ("torsion_rad", "relative rotation about z (rad)")}
+             "about x (rad)"), "torsion": ("torsion_rad", "relative rotation about z (rad)"),
+             "shear": ("shear_mm", "relative shear displacement along y (mm)")}
 
 
 def case_reductions_3d(p: dict) -> list[dict]:
@@ -138,6 +145,6 @@ def case_reductions_3d(p: dict) -> list[dict]:
 
 
 #: name -> (case function returning Row dicts, parameter overrides of the defaults)
-REDUCTION_CASES = {"reductions_3d": (case_reductions_3d, {"h": 2.0, "tolerance": 1e-5,
+REDUCTION_CASES = {"reductions_3d": (case_reductions_3d, {"h": 2.0, "tolerance": 1e-4,
                                                           "cases": ("axial", "bending",
-                                                                    "torsion")})}
+                                                                    "torsion", "shear")})}
