@@ -54,9 +54,6 @@ class StructuredBC:
     #: (n_nodes, 3); stiffness k), energy k q^2 / 2 (an external fixator on the loaded end's
     #: mean motion); applied by the Woodbury identity, the step matrix stays sparse
     springs: Sequence[tuple[np.ndarray, float]] = ()
-    #: exact constraints g . u = 0 (g over the nodal displacements, (n_nodes, 3)): a guided
-    #: end's held mean rotation; applied with the springs (zero compliance)
-    constraints: Sequence[np.ndarray] = ()
     #: groups of nodal displacement components that share one unknown (each an (n, 2)
     #: array of (node, component)): a rigid end plate's common u_z, say
     tied: Sequence[np.ndarray] = ()
@@ -232,12 +229,7 @@ class StructuredPoroModel:
         self.spring_stiffness = np.array([float(k) for _, k in self.bc.springs])
         if np.any(~(self.spring_stiffness > 0)) or not np.all(np.isfinite(self.spring_stiffness)):
             raise ValueError("StructuredBC.springs: stiffnesses must be finite and > 0")
-        # the Woodbury block: the springs, then the constraints (compliance 0)
-        cons = [self.to_unknowns(g) for g in self.bc.constraints]
-        self._woodbury_vectors = np.concatenate(
-            [self.spring_vectors, np.array(cons).reshape(-1, self.u_index.size)])
-        self._woodbury_compliance = np.concatenate([1.0 / self.spring_stiffness,
-                                                    np.zeros(len(cons))])
+
         ui, pi = self.u_index, self.p_index
         # the node grid behind the unknowns, for the direct solver's nested dissection:
         # per node its u_x, u_y, u_z unknowns, then its pressure (n_u + index), -1 if none
@@ -386,17 +378,16 @@ class StructuredPoroModel:
         return out, np.array(factors)
 
     def _spring_correction(self):
-        """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs and constraints
-        (compliance 0: the Lagrange multipliers eliminated) for the prepared step matrix
-        A, G = [g; 0] per spring; None without either (one extra solve per spring or
-        constraint and set-up)."""
-        V = self._woodbury_vectors
+        """(Z = A^-1 G, the capacitance (S^-1 + G^T Z)^-1) of the springs for the prepared
+        step matrix A, G = [g; 0] per spring; None without springs (one extra solve per
+        spring and set-up)."""
+        V = self.spring_vectors
         if not V.shape[0]:
             return None
         G = np.zeros((self.n_u + self.n_p, V.shape[0]))
         G[:self.n_u] = V.T
         Z = np.stack([self.solver.solve(G[:, i]) for i in range(G.shape[1])], axis=1)
-        cap = np.diag(self._woodbury_compliance) + G[:self.n_u].T @ Z[:self.n_u]
+        cap = np.diag(1.0 / self.spring_stiffness) + G[:self.n_u].T @ Z[:self.n_u]
         return Z, np.linalg.inv(cap)
 
     def _solve_with_springs(self, rhs: np.ndarray) -> np.ndarray:
@@ -405,7 +396,7 @@ class StructuredPoroModel:
         if self._woodbury is None:
             return x
         Z, cap = self._woodbury
-        return x - Z @ (cap @ (self._woodbury_vectors @ x[:self.n_u]))
+        return x - Z @ (cap @ (self.spring_vectors @ x[:self.n_u]))
 
     def spring_forces(self, x: np.ndarray) -> np.ndarray:
         """Each spring's generalised force k q (N, or N mm for a rotation) in the state x."""
