@@ -206,18 +206,8 @@ def test_preflight_refuses_a_voxel_size_beyond_memory(sim3d):
 
 
 # the load cases ------------------------------------------------------------------------
-@pytest.mark.parametrize("case, key", [("axial", "ifs"), ("bending", "bending_rad"),
-                                       ("torsion", "torsion_rad"), ("shear", "shear_mm")])
-def test_reduced_models_equal_the_full_length(case, key):
-    """The quarter, the half and the antisymmetric full section and half on z >= 0
-    against both fragments on the full length with the far cortex end held
-    (tcallus.verify.loads3d): equal to 1e-4 (measured 8e-7, 2e-8, 3e-10, 1.2e-5 at 2
-    mm)."""
-    from tcallus.verify.loads3d import reduced_vs_full_length
-
-    r = reduced_vs_full_length(H, case)
-    assert r["reduced"][key] == pytest.approx(r["full_length"][key], rel=1e-4)
-    assert abs(r["reduced"][key]) > 0.05
+# the reductions against the full length (axial, bending, torsion, shear) are the verify
+# case reductions_3d, run by tests/test_verify_cases.py with every built-in case
 
 
 @pytest.mark.parametrize("section, loads", [
