@@ -329,7 +329,8 @@ def test_replace_and_diff():
 def test_presets():
     assert set(PRESETS) == {"paper-soft-tissue", "paper-periosteum", "paper-marrow",
                             "paper-all", "paper-instant", "axial-3d", "axial-bending-3d",
-                            "torsion-3d"}
+                            "torsion-3d", "shear-3d", "external-fixator",
+                            "external-fixator-3d", "nail"}
     for name, values in PRESETS.items():
         c = apply_preset(D, name)
         for key, value in values.items():

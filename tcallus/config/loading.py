@@ -98,6 +98,12 @@ PRESETS: dict[str, dict[str, object]] = {
                          "loading.bending_moment": 2.0},
     "torsion-3d": {"model.dimension": 3, "mechanics.kinematics": "small",
                    "loading.peak_force": 0.0, "loading.torque": 5.0},
+    "shear-3d": {"model.dimension": 3, "mechanics.kinematics": "small",
+                 "loading.peak_force": 0.0, "loading.shear_force": 100.0},
+    "external-fixator": {"loading.load_mode": "rigid", "loading.fixator_axial_stiffness": 1500.0},
+    "external-fixator-3d": {"model.dimension": 3, "mechanics.kinematics": "small",
+                            "loading.fixator_axial_stiffness": 1500.0},
+    "nail": {"nail.radius": 5.0},
 }
 
 #: one-line description of each preset
@@ -114,6 +120,14 @@ PRESET_HELP: dict[str, str] = {
                         "the axial one)",
     "torsion-3d": "5 N m torsion alone in 3D (full cross-section; the torque is this "
                   "project's choice, not a published load)",
+    "shear-3d": "100 N transverse shear alone in 3D, the loaded end guided (half model; the "
+                "force is this project's choice)",
+    "external-fixator": "the paper's model with an axial external fixator of 1500 N/mm in "
+                        "parallel (the middle of Steiner et al. 2014's optimum, 1000-2500 N/mm; "
+                        "rigid platen)",
+    "external-fixator-3d": "the same fixator on the 3D model (1 mm voxels, small strain)",
+    "nail": "the paper's model with a locked 10 mm titanium intramedullary nail (radius 5 mm, "
+            "110 GPa), the marrow source removed",
 }
 
 
