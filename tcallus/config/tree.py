@@ -126,6 +126,10 @@ def check_3d(config) -> None:
         raise ConfigError(f"cells.model = {config.cells.model!r} with model.dimension = 3: "
                           "the 3D model runs the paper's diffusion model only (allowed: "
                           "diffusion)")
+    if config.loading.shear_force != 0.0 and config.solver.name in MATRIX_FREE_SOLVERS:
+        raise ConfigError(f"loading.shear_force with solver.name = {config.solver.name!r}: the "
+                          "guided end's shared unknown is not in the matrix-free operators; "
+                          "use auto or direct")
     if config.solver.name not in SOLVERS_3D:
         raise ConfigError(f"solver.name = {config.solver.name!r} with model.dimension = 3; "
                           f"allowed in 3D: {', '.join(SOLVERS_3D)}")
