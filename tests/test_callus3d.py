@@ -303,7 +303,7 @@ def test_torsion_day_reports_the_rotation_and_the_shear_ifs():
     angle = np.radians(r.row["torsion_angle_deg"])
     assert r.ifs == pytest.approx(angle * 12.0 / 10.0, rel=1e-6)  # r_mid / gap
     assert abs(r.row["ifm_shear_mm"]) < 1e-6  # no shear movement in torsion
-    assert abs(r.row["ifs_axial"]) < 1e-6 and r.ifs > 0.1
+    assert "ifs_axial" not in r.row and r.ifs > 0.1
 
 
 @pytest.mark.parametrize("section, loads", [
@@ -333,3 +333,36 @@ def test_no_rigid_motion_is_left_free(section, loads):
         unequal = any(np.ptp(r[3 * grp[:, 0] + grp[:, 1]]) > 1e-9 for grp in bc.tied)
         assert np.abs(r[held]).max() > 0 or unequal, \
             f"rigid mode {i} is free in the {section} model"
+
+
+def test_mechanics_every_2_in_3d_reads_the_last_analysis():
+    from tcallus.healing.simulation import HealingSimulation
+
+    sim = HealingSimulation(cfg3d(**{"model.mechanics_every": 2}))
+    state = sim.initial_state()
+    rows = [sim.advance(state).row for _ in range(3)]
+    assert rows[1]["gap_gamma_mean"] == rows[0]["gap_gamma_mean"]  # day 1: day 0's
+    assert rows[2]["gap_gamma_mean"] != rows[0]["gap_gamma_mean"]  # day 2 analysed
+
+
+def test_mf_mg_follows_the_days_materials_in_3d():
+    """mf-mg's on-the-fly operator takes each day's materials (not day 0's): its days
+    agree with the direct solver's."""
+    from tcallus.healing.simulation import HealingSimulation
+
+    ifs = {}
+    for name in ("direct", "mf-mg"):
+        sim = HealingSimulation(cfg3d(**{"solver.name": name}))
+        state = sim.initial_state()
+        ifs[name] = [sim.advance(state).ifs for _ in range(3)]
+    np.testing.assert_allclose(ifs["mf-mg"], ifs["direct"], rtol=1e-5)
+
+
+def test_shear_where_only_a_matrix_free_solver_fits_is_refused():
+    from tcallus.errors import InputError
+    from tcallus.io.preflight import check_run
+
+    with pytest.raises(InputError, match=r"loading.shear_force with model.voxel_size = 0.25 mm"
+                                         r".*guided end's shared unknown"):
+        check_run(cfg3d(**{"model.voxel_size": 0.25, "loading.peak_force": 0.0,
+                           "loading.shear_force": 100.0}))

@@ -19,8 +19,8 @@ does, on voxels: the cell domain (gap, callus, marrow), the cell origins (paper 
 as voxel layers: soft tissue = external callus voxels with a face on the void (or on the
 grid's outer faces), periosteum = external callus voxels whose x- or y- neighbour is
 cortex, marrow = marrow voxels resting on internal callus (z- neighbour), all = their
-union, and the held regions; the probes of the paper's Figs 7-8 in the voxel of the x-z
-section (y = 0+) at the 2D probe's (r, z); the drainable faces of
+union, and the held regions; the probes of the paper's Figs 7-8 in the voxel of the y-z
+section (x = 0+) at the 2D probe's (r, z) with y = r; the drainable faces of
 :data:`~tcallus.healing.geometry.DRAINABLE_FACES` as voxel faces. Element masks have the
 voxel shape (nx, ny, nz); flat indices are C order (:mod:`tcallus.grids.structured`).
 """
@@ -55,7 +55,7 @@ class CallusModel3D:
     surface_nodes: dict | None = None        # drainable face name -> bool (n_nodes,)
     drained_faces: tuple = geo.DEFAULT_DRAINED
     probes: dict | None = None               # name -> flat voxel index
-    probe_points: dict | None = None         # name -> (r, z) mm (on the x-z section)
+    probe_points: dict | None = None         # name -> (r, z) mm (on the y-z section x = 0+)
     level: int = 0
     ifs_weights: np.ndarray | None = None    # of ifs_nodes: the end's area shares (sum 1)
     section: str = "quarter"                 # the cross-section (SECTIONS)
@@ -87,9 +87,10 @@ class CallusModel3D:
         motion (weighted by the end's area shares) and doubled (the other fragment is the mirror image): the half section's
         relative rotation about x, ``bending_angle_deg``, and the axial movements at the
         end's largest and smallest y, ``ifm_plus_y_mm`` / ``ifm_minus_y_mm`` (positive:
-        opening); the full section's relative rotation about z, ``torsion_angle_deg``, and
-        its axial IFS, ``ifs_axial`` (the history's ``ifs`` is then the shear strain,
-        :meth:`healing_strain`)."""
+        opening); about an antisymmetric plane (torsion, shear) the relative displacement
+        along y, ``ifm_shear_mm``, and in the full section the relative rotation about z,
+        ``torsion_angle_deg`` (the history's ``ifs`` is then the shear strain,
+        :meth:`healing_strain`; the relative axial movement is zero by antisymmetry)."""
         xyz = self.grid.node_coordinates()[self.ifs_nodes]
         u = np.stack([np.asarray(nodal[k]).ravel()[self.ifs_nodes] for k in ("u_x", "u_y", "u_z")],
                      axis=1)
@@ -98,7 +99,6 @@ class CallusModel3D:
         out = {}
         if self.antisymmetric:  # the fragments move opposite ways: twice the end's motion
             out["ifm_shear_mm"] = float(2.0 * (w @ u[:, 1]))
-            out["ifs_axial"] = float(-(w @ u[:, 2]) / (0.5 * self.dims.gap))
         if self.section == "half" and not self.antisymmetric:
             A = np.stack([np.ones_like(y), y], axis=1) * np.sqrt(w)[:, None]
             (_, slope), *_ = np.linalg.lstsq(A, u[:, 2] * np.sqrt(w), rcond=None)
@@ -181,6 +181,10 @@ def build_callus_model_3d(dims: geo.CallusDimensions | None = None, h: float = 1
                          f"geometry.cortex_inner_radius) = [0, {dims.cortex_inner_radius:g}) mm")
     lock_from = (dims.model_half_length - float(lock_length)
                  if nail_radius > 0 and lock_length > 0 else None)
+    if lock_from is not None and not lock_from > dims.internal_callus_half_length:
+        raise InputError(f"nail.lock_length = {lock_length:g} mm: the locking ring must lie "
+                         "beyond the internal callus, < "
+                         f"{dims.model_half_length - dims.internal_callus_half_length:g} mm")
     region = geo.classify(dims, np.hypot(X, Y), Z, nail_radius=float(nail_radius),
                           lock_from=lock_from)
     for code in (geo.CORTEX, geo.MARROW, geo.GAP, geo.INTERNAL_CALLUS, geo.EXTERNAL_CALLUS):

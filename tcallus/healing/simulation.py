@@ -176,7 +176,7 @@ class HealingSimulation:
         if hasattr(form, "memory_arrays"):  # large strain: the day-to-day Newton predictor
             arrays.update({MEMORY_PREFIX + k: v
                            for k, v in form.memory_arrays(self._ramp_keys()).items()})
-        if getattr(self, "mechanics_every", 1) > 1 and form is not None:
+        if getattr(self, "mechanics_every", 1) > 1 and getattr(self, "poro", None) is not None:
             # what the days between analyses read (checkpointed with the state)
             arrays[HELD_PREFIX + "x"] = np.zeros(self.poro.n_unknowns)
             arrays.update({HELD_PREFIX + k: np.zeros(self.region.shape)

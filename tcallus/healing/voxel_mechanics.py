@@ -4,9 +4,11 @@
 is to the axisymmetric one, with the same methods the loop calls (``set_materials``,
 ``run``, ``stimuli``, ``nodal_fields``, ``n_unknowns``): the small-strain u-p model on
 the hexahedral Q1-Q1 element (:class:`~tcallus.poro.structured_model.StructuredPoroModel`)
-with the quarter model's boundary conditions (:mod:`tcallus.healing.geometry3d`): rollers
-on the symmetry planes x = 0, y = 0 and the fracture plane z = 0, the quarter of the axial
-force as a uniform traction on the cortex end, the drained faces p = 0.
+with the boundary conditions of the section's symmetry reduction
+(:func:`boundary_conditions`: the quarter for the axial force, the half for bending or
+shear, the full section for torsion; the fracture plane symmetric or antisymmetric), the
+loads as tractions on the cortex end, the drained faces p = 0, and optionally fixator
+springs (:func:`fixator_spring`) and displacement control.
 
 Per day: the element matrices of the day's materials (one kernel and five bincounts,
 the sparsity plans are made once), one set-up of the linear solver (every ramp step has
@@ -111,9 +113,10 @@ def end_motion(grid, faces: np.ndarray, areas: np.ndarray, kind: str) -> np.ndar
     return vec
 
 
-#: fixator spring -> the sections where its motion is free (elsewhere symmetry holds it)
-FIXATOR_SECTIONS = {"quarter": ("axial",), "half": ("axial", "bending"),
-                    "full": ("torsional",)}
+#: (section, antisymmetric fracture plane) -> the fixator springs whose motion is free
+#: there (elsewhere symmetry holds it; a shear spring is not built)
+FIXATOR_SECTIONS = {("quarter", False): ("axial",), ("half", False): ("axial", "bending"),
+                    ("half", True): (), ("full", True): ("torsional",)}
 #: fixator spring -> (history column, the load it shares, model units -> the column's)
 FIXATOR_COLUMNS = {"axial": ("fixator_force_n", "force_n", 1.0),
                    "bending": ("fixator_moment_nm", "bending_moment_nm", 1e-3),
@@ -174,7 +177,8 @@ class VoxelMechanics:
                                       shear_force=shear_force)
         #: the fixator's springs that act in this section: (name, full-bone stiffness)
         self.fixator = [(name, k) for name, k in (fixator or {}).items()
-                        if k > 0 and name in FIXATOR_SECTIONS[geometry.section]]
+                        if k > 0 and name in FIXATOR_SECTIONS[(geometry.section,
+                                                                geometry.antisymmetric)]]
         if self.fixator:
             self.bc.springs = [fixator_spring(geometry, name, k) for name, k in self.fixator]
         self._porosity = np.asarray(materials.porosity, dtype=float).ravel()

@@ -280,6 +280,12 @@ def check_run(config, folder: Path | None = None) -> Prediction:
             "(0 = the paper's value) or "
             + ("raise model.voxel_size" if config.model.dimension == 3 else "model.level")
             + _cell_model_hint(config))
+    if (config.model.dimension == 3 and config.loading.shear_force != 0.0
+            and p.solver in ("mf-mg", "jacobi-cg")):
+        raise InputError(f"loading.shear_force with {_spacing_keys(config)}: {p.unknowns} "
+                         f"unknowns need the {p.solver} solver (the direct factor would not "
+                         "fit), which does not take the guided end's shared unknown; raise "
+                         "model.voxel_size")
     avail = available_memory_mb()
     if p.solver_memory_mb > MEMORY_SHARE * avail:
         if config.model.dimension == 3:

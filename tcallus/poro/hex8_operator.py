@@ -169,13 +169,10 @@ class HexStepOperator(OnTheFlyOperator):
         self._ptr.from_numpy(ptr.astype(np.int32))
         self._node_dof = ti.ndarray(i32, nd.size)
         self._node_dof.from_numpy(nd)
-        lam, mu = lame(model.E, model.nu)
-        self._mat = {}
-        for name, val in (("lam", lam), ("mu", mu), ("perm", model.perm),
-                          ("alpha", model.alpha), ("storage", model.storage)):
-            arr = ti.ndarray(f64, g.n_elements)
-            arr.from_numpy(np.ascontiguousarray(val, dtype=np.float64))
-            self._mat[name] = arr
+        self._mat = {name: ti.ndarray(f64, g.n_elements)
+                     for name in ("lam", "mu", "perm", "alpha", "storage")}
+        self._version = None
+        self._load_materials(model)
         self.stab = float(model.stab_factor)
         self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
         self._host = current_arch() in (None, "cpu")
@@ -184,8 +181,21 @@ class HexStepOperator(OnTheFlyOperator):
         self._xe = np.zeros(self.n + 1)
         self.dt = 0.0
 
+    def _load_materials(self, model) -> None:
+        """Copy the model's materials onto the device (its buffers, allocated once)."""
+        from .elasticity import lame
+
+        lam, mu = lame(model.E, model.nu)
+        for name, val in (("lam", lam), ("mu", mu), ("perm", model.perm),
+                          ("alpha", model.alpha), ("storage", model.storage)):
+            self._mat[name].from_numpy(np.ascontiguousarray(val, dtype=np.float64))
+        self._version = getattr(model, "version", None)
+
     def load(self, model, dt=None) -> None:
-        """The time step ``dt`` (s) (the model's materials are fixed at construction)."""
+        """The time step ``dt`` (s), and the model's materials when they changed (its
+        ``version``: a new day's)."""
+        if getattr(model, "version", None) != self._version:
+            self._load_materials(model)
         if dt is not None:
             self.dt = float(dt)
 

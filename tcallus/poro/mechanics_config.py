@@ -26,7 +26,7 @@ class LoadingConfig(Section):
                               "(loading.torque) or bending-only case.", "N", min=0.0)
     peak_ifm: float = param(
         0.0, "3D model: displacement control, the imposed interfragmentary movement at peak "
-        "(axial shortening of the fragment ends, pin to pin, compression positive; ramped as "
+        "(the relative axial shortening of the fragment ends, compression positive; ramped as "
         "the force; needs loading.peak_force = 0: the force is then found each step, the "
         "history's reaction_force_n). 0 = force control.", "mm", min=0.0)
     bending_moment: float = param(
