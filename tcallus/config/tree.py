@@ -84,20 +84,16 @@ def check_load_case(config) -> None:
                               "a torque or a shear force: displacement control is built for "
                               "the axial load only")
         return
-    if lo.shear_force != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
-        raise ConfigError(f"loading.shear_force = {lo.shear_force:g} N with loading.peak_force "
-                          f"= {lo.peak_force:g} N and loading.bending_moment = "
-                          f"{lo.bending_moment:g} N m: shear is antisymmetric about the "
-                          "fracture plane and axial load and bending symmetric, so together "
-                          "they need the full-length model, which is not built; set "
-                          "loading.peak_force = 0 and loading.bending_moment = 0 for shear")
-    if lo.torque != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
-        raise ConfigError(f"loading.torque = {lo.torque:g} N m with loading.peak_force = "
-                          f"{lo.peak_force:g} N and loading.bending_moment = "
-                          f"{lo.bending_moment:g} N m: torsion is antisymmetric about the "
-                          "fracture plane and axial load and bending symmetric, so together "
-                          "they need the full-length model, which is not built; set "
-                          "loading.peak_force = 0 and loading.bending_moment = 0 for torsion")
+    for key, unit, what in (("shear_force", "N", "shear"), ("torque", "N m", "torsion")):
+        value = getattr(lo, key)
+        if value != 0.0 and (lo.peak_force != 0.0 or lo.bending_moment != 0.0):
+            raise ConfigError(f"loading.{key} = {value:g} {unit} with loading.peak_force = "
+                              f"{lo.peak_force:g} N and loading.bending_moment = "
+                              f"{lo.bending_moment:g} N m: {what} is antisymmetric about the "
+                              "fracture plane and axial load and bending symmetric, so "
+                              "together they need the full-length model, which is not built; "
+                              "set loading.peak_force = 0 and loading.bending_moment = 0 for "
+                              f"{what}")
     if (lo.peak_force == 0.0 and lo.bending_moment == 0.0 and lo.torque == 0.0
             and lo.shear_force == 0.0):
         raise ConfigError("loading.peak_force = 0 with no loading.bending_moment, "
