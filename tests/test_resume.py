@@ -65,11 +65,7 @@ CELL_MODEL_ARGS = {
 def test_sigkill_then_resume_each_cell_model(model, tmp_path):
     days = 12
     args = [a if a != "30" else str(days) for a in ARGS] + CELL_MODEL_ARGS[model]
-    ref = tmp_path / "ref"
-    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    _kill_resume_compare(ref, tmp_path, args, days)
+    _reference_then_kill(tmp_path, args, days)
 
 
 @pytest.mark.slow
@@ -85,11 +81,7 @@ def _large_strain_kill_resume(tmp_path, days, sets):
     args = [a if a != "30" else str(days) for a in ARGS] + ["--set", "mechanics.kinematics=large"]
     for s in sets:
         args += ["--set", s]
-    ref = tmp_path / "ref"
-    r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
-    _kill_resume_compare(ref, tmp_path, args, days)
+    _reference_then_kill(tmp_path, args, days)
 
 
 @pytest.mark.slow
@@ -117,6 +109,12 @@ def test_sigkill_then_resume_in_3d(load, tmp_path):
                                       "loading.torque=5"]}[load]
     swap = {"30": str(days), "model.element_size=1.0": "model.voxel_size=2"}
     args = [swap.get(a, a) for a in ARGS] + ["--preset", "axial-3d"] + extra
+    _reference_then_kill(tmp_path, args, days)
+
+
+def _reference_then_kill(tmp_path, args, days):
+    """An uninterrupted run of ``args``, then the same killed after day 2 and resumed:
+    the two histories are compared."""
     ref = tmp_path / "ref"
     r = subprocess.run(cli("run", *args, "--out", str(ref)), capture_output=True, text=True,
                        timeout=600)
