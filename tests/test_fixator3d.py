@@ -137,3 +137,10 @@ def test_a_displacement_controlled_day_reports_its_reaction():
 def test_displacement_control_refusals(keys, match):
     with pytest.raises(ConfigError, match=match):
         Config.default().replace(**keys)
+
+
+def test_displacement_control_refuses_analyses_every_n_days():
+    with pytest.raises(ConfigError, match=r"loading.peak_ifm with model.mechanics_every = 3"):
+        Config.default().replace(**{"model.dimension": 3, "mechanics.kinematics": "small",
+                                    "loading.peak_force": 0.0, "loading.peak_ifm": 0.5,
+                                    "model.mechanics_every": 3})

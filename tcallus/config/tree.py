@@ -122,6 +122,10 @@ def check_3d(config) -> None:
         raise ConfigError(f"cells.model = {config.cells.model!r} with model.dimension = 3: "
                           "the 3D model runs the paper's diffusion model only (allowed: "
                           "diffusion)")
+    if config.loading.peak_ifm > 0 and config.model.mechanics_every > 1:
+        raise ConfigError(f"loading.peak_ifm with model.mechanics_every = "
+                          f"{config.model.mechanics_every}: the days between analyses would "
+                          "hold no reaction force; use model.mechanics_every = 1")
     if config.loading.shear_force != 0.0 and config.solver.name in MATRIX_FREE_SOLVERS:
         raise ConfigError(f"loading.shear_force with solver.name = {config.solver.name!r}: the "
                           "guided end's shared unknown is not in the matrix-free operators; "

@@ -154,8 +154,11 @@ def _axis_line_nodes(grid) -> list[int]:
 
 
 class VoxelMechanics:
-    """The 3D quarter model's ramp (module docstring); ``solver``: a linear solver of
-    :mod:`tcallus.linsolve`; ``peak_force`` (N) only scales the unit load."""
+    """The 3D model's daily ramp (module docstring): the section's supports and loads
+    (:func:`boundary_conditions`; ``force`` N, ``bending_moment`` and ``torque`` N m,
+    ``shear_force`` N, all of the full bone), the ``fixator`` springs (name -> full-bone
+    stiffness, :func:`fixator_spring`) and displacement control (``peak_ifm`` mm);
+    ``solver``: a linear solver of :mod:`tcallus.linsolve` (None: the direct one)."""
 
     nodal_names = NODAL_NAMES
     #: no day-to-day memory (large strain's predictor is 2D only)
