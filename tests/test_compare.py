@@ -90,3 +90,11 @@ def test_one_map_day_rule():
     assert choose_map_days(saved, None, 3) == [0, 4, 9]
     assert choose_map_days(saved, saved, 2) == [0, 9]
     assert choose_map_days([], (1, 2)) == []
+
+
+def test_labels_leave_out_the_keys_inert_in_a_runs_dimension():
+    """A 2D run is not labelled by 3D keys (voxel_size) nor a 3D run by the 2D spacing."""
+    cfgs = [{"model.dimension": 2, "model.voxel_size": 1.0, "model.element_size": 0.5},
+            {"model.dimension": 3, "model.voxel_size": 2.0, "model.element_size": 0.25}]
+    assert run_labels(["a", "b"], cfgs) == ["dimension=2, element_size=0.5",
+                                            "dimension=3, voxel_size=2"]

@@ -102,16 +102,23 @@ def _value_text(v) -> str:
     return "-" if v is None else str(v)
 
 
+#: model.dimension -> the keys inert in a run of that dimension (left out of its label)
+INERT_BY_DIMENSION = {2: ("model.voxel_size", "loading.bending_moment", "loading.torque",
+                          "loading.shear_force", "loading.peak_ifm"),
+                      3: ("model.level", "model.element_size")}
+
+
 def run_labels(folders: Sequence[Path], configs: Sequence[Mapping[str, Any]]) -> list[str]:
     """One label per run: ``key=value`` of the differing keys (the section dropped
-    where the key's last part is unique), else the folder name; repeated labels
-    get the folder name appended."""
+    where the key's last part is unique; a key inert in the run's model.dimension left
+    out), else the folder name; repeated labels get the folder name appended."""
     keys = differing_keys(configs)
     leaves = [k.rsplit(".", 1)[-1] for k in keys]
     short = [leaf if leaves.count(leaf) == 1 else k for k, leaf in zip(keys, leaves)]
     labels = []
     for f, c in zip(folders, configs):
-        parts = [f"{s}={_value_text(c.get(k))}" for k, s in zip(keys, short)]
+        inert = INERT_BY_DIMENSION.get(c.get("model.dimension", 2), ())
+        parts = [f"{s}={_value_text(c.get(k))}" for k, s in zip(keys, short) if k not in inert]
         labels.append(", ".join(parts) if parts else Path(f).name)
     repeated = {lab for lab in labels if labels.count(lab) > 1}
     return [f"{lab} ({Path(f).name})" if lab in repeated else lab
