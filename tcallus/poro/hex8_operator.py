@@ -143,7 +143,6 @@ class HexStepOperator(OnTheFlyOperator):
 
     def __init__(self, model, serial=None):
         from ..runtime import current_arch, ensure_init
-        from .elasticity import lame
 
         ensure_init()
         g = model.grid

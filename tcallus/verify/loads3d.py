@@ -108,10 +108,8 @@ def reduced_vs_full_length(h: float, case: str) -> dict:
                       face_tractions=tractions, tied=tied,
                       fixed_nodes=[(int(n), c) for n in far for c in comps])
     model = StructuredPoroModel(grid, bc, stab_factor=cfg.solver.stabilisation, **mats)
-    x_state = None
     model.run(sim.times, sim.ramp_factors)
-    x_state = model.last_state
-    u, _ = model.nodal(x_state)
+    u, _ = model.nodal(model.last_state)
     xyz = grid.node_coordinates()
     top, bottom = shift(m3.ifs_nodes, True), shift(m3.ifs_nodes, False)
     w = m3.ifs_weights
