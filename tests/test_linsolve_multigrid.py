@@ -152,6 +152,49 @@ def test_pcg_iterations_do_not_grow_with_refinement(coarse, fine):
     assert max(its) <= 30 and its[1] <= 2 * its[0], its
 
 
+def test_smoothed_prolongations_are_galerkin_and_follow_bone_islands(coarse):
+    """Smoothed prolongations (``smooth_prolongation``): P_l = (I - w D^-1 A_l) P_l^geo
+    with w = 4 / (3 lmax), the level operators their Galerkin products, the V-cycle still
+    symmetric positive definite; with stiff islands scattered in the soft callus (the bone
+    of a healing day: 1 MPa next to 1-10 GPa, which the bilinear interpolation cuts
+    across) PCG needs fewer iterations than with the plain interpolation."""
+    import dataclasses
+
+    from tcallus.linsolve.multigrid.hierarchy import lanczos_lmax
+
+    case, _ = coarse
+    mats = case.materials
+    E = np.array(mats.E, dtype=float, copy=True).reshape(-1)
+    rng = np.random.default_rng(11)
+    soft = np.flatnonzero((E > 0) & (E < 10.0))
+    E[rng.choice(soft, soft.size // 8, replace=False)] = 10.0 ** rng.uniform(3, 4, soft.size // 8)
+    system = PoroSystem(case.grid, case.bc)
+    system.set_materials(dataclasses.replace(mats, E=E.reshape(np.shape(mats.E))))
+    maps, tied = u_node_maps(system.hints)
+    Ps = prolongations(system.grid.r_nodes, system.grid.z_nodes, maps, tied, coarse_size=150)
+    smooth = Hierarchy(system.K, Ps, smooth_prolongation=True)
+    plain = Hierarchy(system.K, Ps)
+    K = system.K.tocsr()
+    d = 1.0 / K.diagonal()
+    w = 4.0 / (3.0 * lanczos_lmax(K, d))
+    P0 = Ps[0].toarray()
+    assert np.abs(smooth.Ps[0].toarray() - (P0 - w * d[:, None] * (K @ P0))).max() <= 1e-12
+    for l, P in enumerate(smooth.Ps):
+        Ac = (P.T @ smooth.As[l] @ P).toarray()
+        assert np.abs(smooth.As[l + 1].toarray() - Ac).max() <= 1e-9 * np.abs(Ac).max()
+    assert smooth.lmax[0] == plain.lmax[0]  # the finest level's smoother is unchanged
+    x, y = rng.standard_normal((2, system.dofs.n_u))
+    Mx, My = smooth.vcycle(x), smooth.vcycle(y)
+    assert abs(x @ My - y @ Mx) <= 1e-10 * np.linalg.norm(x) * np.linalg.norm(My)
+    assert x @ Mx > 0
+    b = rng.standard_normal(system.dofs.n_u)
+    its = {}
+    for name, h in (("smooth", smooth), ("plain", plain)):
+        xs, its[name] = pcg(K, b, h.vcycle, maxit=400)
+        assert np.linalg.norm(K @ xs - b) <= 1e-8 * np.linalg.norm(b), name
+    assert its["smooth"] < its["plain"], its
+
+
 # ------------------------------------------------------------ step solver
 def ramp(case, solver, steps=3):
     t, f = ramp_history(500.0, 0.5, steps)

@@ -6,9 +6,13 @@ A = [[K, -Q], [-Q^T, -(dt H + L + M)]], from the formulas of
 :func:`tcallus.poro.hex8.element_matrices` applied to the element's 32 unknowns at the
 2 x 2 x 2 Gauss points (strain -> stress written out): no element matrix (1,024 values
 per element) is stored, only the geometry, 5 materials per element and the node-to-
-unknown map. Eight colours ((i, j, k) mod 2: elements of one colour share no node)
-scattered one after another, each in parallel: no atomics; the parallel form repeats
-bitwise and agrees with the serial (one-thread) form to round-off.
+unknown map. Each element gathers its 32 unknowns once into local arrays, keeps each Gauss
+point's shape values for the scatter pass and adds its 32 sums to the rows once (2.7-4x
+faster than gathering and scattering at every Gauss point, as before; bench/mf_mg_3d.py).
+Eight colours ((i, j, k) mod 2: elements of one colour share no node)
+scattered one after another, each in parallel (on the CPU from :data:`SERIAL_BELOW`
+elements; one thread below): no atomics; the parallel form repeats bitwise and agrees with
+the serial (one-thread) form to round-off.
 Vectors have n + 1 entries; prescribed unknowns point to the last (read as 0, never
 written).
 """
@@ -20,6 +24,10 @@ from .hex8 import _box, _shape
 from .operator_base import OnTheFlyOperator
 
 ARR = ti.types.ndarray()
+#: on the CPU, elements below which one thread beats the thread pool (python
+#: bench/mf_mg_3d.py, the full product: 3.1k elements 1.9 ms on one thread against 4.0 on
+#: the pool; 9.5k: 5.7-8.8 against 6.7-9.5; 76k: 53 against 36)
+SERIAL_BELOW = 20_000
 
 
 @ti.func
@@ -45,9 +53,27 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
     s_ = storage[e]
     w = 0.125 * hx * hy * hz
     g = 1.0 / ti.sqrt(3.0)
-    # runtime loops only (no unrolled local arrays: the kernel compiles in seconds); each
-    # Gauss point reads the element's unknowns and adds its share to the rows directly
-    # (the colouring makes the writes race-free)
+    # runtime loops only (no static unrolls: the kernel compiles in seconds); the element's
+    # 32 unknowns are gathered once into local arrays, each Gauss point's shape values are
+    # kept for its scatter pass, and the element's 32 sums are added to the rows once at
+    # the end (the colouring makes the writes race-free)
+    ue = ti.Vector.zero(ti.f64, 24)
+    pe = ti.Vector.zero(ti.f64, 8)
+    fu = ti.Vector.zero(ti.f64, 24)
+    fpe = ti.Vector.zero(ti.f64, 8)
+    nds = ti.Vector.zero(ti.i32, 8)
+    for a in range(8):
+        nd = ((i + (a & 1)) * (ny + 1) + j + ((a >> 1) & 1)) * (nz + 1) + k + ((a >> 2) & 1)
+        nds[a] = nd
+        if ti.static(mode != P_BLOCK and mode != COUPLING):
+            for c in range(3):
+                ue[3 * a + c] = x[node_dof[4 * nd + c]]
+        if ti.static(mode != U_BLOCK):
+            pe[a] = x[node_dof[4 * nd + 3]]
+    Nq = ti.Vector.zero(ti.f64, 8)
+    Ax = ti.Vector.zero(ti.f64, 8)
+    Ay = ti.Vector.zero(ti.f64, 8)
+    Az = ti.Vector.zero(ti.f64, 8)
     for q in range(8):
         xi = (2.0 * ti.cast(q & 1, ti.f64) - 1.0) * g
         eta = (2.0 * ti.cast((q >> 1) & 1, ti.f64) - 1.0) * g
@@ -63,12 +89,15 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
         py = 0.0
         pz = 0.0
         for a in range(8):
-            nd = ((i + (a & 1)) * (ny + 1) + j + ((a >> 1) & 1)) * (nz + 1) + k + ((a >> 2) & 1)
             Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
+            Nq[a] = Na
+            Ax[a] = ax
+            Ay[a] = ay
+            Az[a] = az
             if ti.static(mode != P_BLOCK and mode != COUPLING):
-                ux = x[node_dof[4 * nd]]
-                uy = x[node_dof[4 * nd + 1]]
-                uz = x[node_dof[4 * nd + 2]]
+                ux = ue[3 * a]
+                uy = ue[3 * a + 1]
+                uz = ue[3 * a + 2]
                 exx += ax * ux
                 eyy += ay * uy
                 ezz += az * uz
@@ -76,7 +105,7 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
                 gyz += az * uy + ay * uz
                 gxz += az * ux + ax * uz
             if ti.static(mode != U_BLOCK):
-                pv = x[node_dof[4 * nd + 3]]
+                pv = pe[a]
                 pg += Na * pv
                 if ti.static(mode == FULL or mode == P_BLOCK):
                     px += ax * pv
@@ -90,34 +119,34 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
         tyz = mu * gyz
         txz = mu * gxz
         for a in range(8):
-            nd = ((i + (a & 1)) * (ny + 1) + j + ((a >> 1) & 1)) * (nz + 1) + k + ((a >> 2) & 1)
-            Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            fp = 0.0
+            Na = Nq[a]
+            ax = Ax[a]
+            ay = Ay[a]
+            az = Az[a]
             if ti.static(mode == FULL or mode == U_BLOCK):
-                fx += w * (ax * sxx + ay * txy + az * txz)
-                fy += w * (ax * txy + ay * syy + az * tyz)
-                fz += w * (ax * txz + ay * tyz + az * szz)
+                fu[3 * a] += w * (ax * sxx + ay * txy + az * txz)
+                fu[3 * a + 1] += w * (ax * txy + ay * syy + az * tyz)
+                fu[3 * a + 2] += w * (ax * txz + ay * tyz + az * szz)
             if ti.static(mode == FULL or mode == COUPLING):
-                fx -= w * al * ax * pg
-                fy -= w * al * ay * pg
-                fz -= w * al * az * pg
+                fu[3 * a] -= w * al * ax * pg
+                fu[3 * a + 1] -= w * al * ay * pg
+                fu[3 * a + 2] -= w * al * az * pg
             if ti.static(mode == FULL):
-                fp -= w * al * Na * div
+                fpe[a] -= w * al * Na * div
             if ti.static(mode == FULL or mode == P_BLOCK):
-                fp -= w * ((kk + bx) * ax * px + (kk + by) * ay * py + (kk + bz) * az * pz
-                           + s_ * Na * pg)
-            if ti.static(mode != P_BLOCK):
-                for c in ti.static(range(3)):
-                    dd = node_dof[4 * nd + c]
-                    if dd < n:
-                        y[dd] += (fx, fy, fz)[c]
-            if ti.static(mode == FULL or mode == P_BLOCK):
-                dd = node_dof[4 * nd + 3]
+                fpe[a] -= w * ((kk + bx) * ax * px + (kk + by) * ay * py + (kk + bz) * az * pz
+                               + s_ * Na * pg)
+    for a in range(8):
+        nd = nds[a]
+        if ti.static(mode != P_BLOCK):
+            for c in range(3):
+                dd = node_dof[4 * nd + c]
                 if dd < n:
-                    y[dd] += fp
+                    y[dd] += fu[3 * a + c]
+        if ti.static(mode == FULL or mode == P_BLOCK):
+            dd = node_dof[4 * nd + 3]
+            if dd < n:
+                y[dd] += fpe[a]
 
 
 @ti.kernel
@@ -173,7 +202,8 @@ class HexStepOperator(OnTheFlyOperator):
         self._version = None
         self._load_materials(model)
         self.stab = float(model.stab_factor)
-        self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
+        cpu = current_arch() in (None, "cpu")
+        self.serial = (cpu and e.size < SERIAL_BELOW) if serial is None else bool(serial)
         self._host = current_arch() in (None, "cpu")
         self.x = ti.ndarray(f64, self.n + 1)
         self.y = ti.ndarray(f64, self.n + 1)

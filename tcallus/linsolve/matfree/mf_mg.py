@@ -10,7 +10,10 @@ stored by the solver. The preconditioner is ``mg-gmres``'s block upper triangula
     y_p = -S^-1 r_p,   y_u = K^-1 (r_u + Q y_p),   S^ = C + diag(schur_mass),
 
 K^-1 and S^-1 each one V-cycle with Chebyshev smoothing on D^-1 A
-(:class:`~tcallus.linsolve.multigrid.hierarchy.Hierarchy`), whose finest-level
+(:class:`~tcallus.linsolve.multigrid.hierarchy.Hierarchy`; K's prolongations smoothed by one
+Jacobi step, ``smooth_prolongation``: on healing days the bilinear / trilinear
+interpolation cuts across the bone forming inside soft tissue, and smoothing it took 20-40 %
+fewer iterations, bench/README.md), whose finest-level
 products K u, Q p and C p are the matrix-free operator applied to [u; 0] and [0; p].
 The coarse levels are Galerkin products P^T A P of the assembled blocks (computed once
 per day in the setup, then only the coarse levels are kept: a quarter of the unknowns
@@ -66,8 +69,10 @@ class MatrixFreeMG(LinearSolver):
     def __init__(self, rtol: float = 5e-8, maxit: int = 500, restart: int = 30,
                  u_cycle: tuple[int, int] = (2, 2), p_cycle: tuple[int, int] = (1, 1),
                  ratio: float = 20.0, coarse_size: int = 400,
-                 schur: tuple[str, float] = ("bulk", 1.0), history: int = 10):
+                 schur: tuple[str, float] = ("bulk", 1.0), history: int = 10,
+                 smooth_prolongation: bool = True):
         super().__init__()
+        self.smooth_prolongation = bool(smooth_prolongation)
         if not 0.0 < rtol < 1.0:
             raise ValueError(f"mf-mg: rtol={rtol} must be in (0, 1)")
         if maxit < 1 or restart < 1:
@@ -96,7 +101,8 @@ class MatrixFreeMG(LinearSolver):
             self._P_key = system.structure
         self.n, self.n_u = system.n, system.n_u
         sm = system.schur_mass(*self.schur)
-        self._hu = self._hierarchy(system.K, self._Pu, self.u_cycle, _FineOperator(self, "u"))
+        self._hu = self._hierarchy(system.K, self._Pu, self.u_cycle, _FineOperator(self, "u"),
+                                   self.smooth_prolongation)
         S = system.C + sp.diags(sm)
         self._hp = self._hierarchy(S.tocsr(), self._Pp, self.p_cycle,
                                    _FineOperator(self, "p", sm))
@@ -112,8 +118,8 @@ class MatrixFreeMG(LinearSolver):
         self._W, self._Y = projection.remember(self._W, self._Y, x, self._apply(x),
                                                self.history)
 
-    def _hierarchy(self, A, Ps, cycle, fine) -> Hierarchy:
-        h = Hierarchy(A, Ps, cycle, self.ratio)
+    def _hierarchy(self, A, Ps, cycle, fine, smooth: bool = False) -> Hierarchy:
+        h = Hierarchy(A, Ps, cycle, self.ratio, smooth_prolongation=smooth)
         h.As[0] = fine  # the finest level applied matrix-free from here on
         return h
 

@@ -248,7 +248,10 @@ class MultigridGMRES(LinearSolver):
     1 or 2 passes, 0 = a second pass when needed), ``schur`` (modulus of
     S^: "bulk" lam + 2 mu / 3, "plane" lam + mu or "aggregate" lam + 2 mu,
     and a factor), ``keep_reference`` (keep the scipy pressure hierarchy
-    for :meth:`Hierarchy.reference` checks).
+    for :meth:`Hierarchy.reference` checks), ``smooth_prolongation`` (the displacement
+    prolongations smoothed by one Jacobi step, :class:`Hierarchy`: measured on healing
+    days 1-2 at L2, 331 / 338 iterations a day without, 225 / 211 with, the day 8 % and
+    12 % shorter; at L0 as many seconds, a third fewer iterations).
 
     Tuning measured at L1 (iterations per day): u_cycle (2, 2) 202, (1, 2)
     230, (3, 3) 180 (slower per iteration), (1, 1) 359; p_cycle (1, 1) 202,
@@ -261,8 +264,10 @@ class MultigridGMRES(LinearSolver):
                  u_cycle: tuple[int, int] = (2, 2), p_cycle: tuple[int, int] = (1, 1),
                  ratio: float = 20.0, coarse_size: int = 400, warm_start: str = "project",
                  history: int = 10, fused: bool | None = None, reorth: int = 0,
-                 schur: tuple[str, float] = ("bulk", 1.0), keep_reference: bool = False):
+                 schur: tuple[str, float] = ("bulk", 1.0), keep_reference: bool = False,
+                 smooth_prolongation: bool = True):
         super().__init__()
+        self.smooth_prolongation = bool(smooth_prolongation)
         self.schur = schur
         self.keep_reference = bool(keep_reference)
         if warm_start not in WARM_STARTS:
@@ -310,7 +315,8 @@ class MultigridGMRES(LinearSolver):
         t1 = time.perf_counter()
         ukey = (system.structure, system.version)
         if ukey != self._Ku_key:  # K does not depend on dt
-            self._hu = Hierarchy(system.K, self._Pu, self.u_cycle, self.ratio)
+            self._hu = Hierarchy(system.K, self._Pu, self.u_cycle, self.ratio,
+                                 smooth_prolongation=self.smooth_prolongation)
             self._Ku_key = ukey
         t2 = time.perf_counter()
         C = system.C

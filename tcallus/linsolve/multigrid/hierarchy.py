@@ -173,6 +173,28 @@ def galerkin(A: sp.spmatrix, Ps: list[sp.csr_matrix]) -> list[sp.csr_matrix]:
     return As
 
 
+def smoothed_galerkin(A: sp.spmatrix, Ps: list[sp.csr_matrix], lanczos_steps: int = 12
+                      ) -> tuple[list[sp.csr_matrix], list[sp.csr_matrix], list[float]]:
+    """(smoothed prolongations, level operators, lmax(D^-1 A) of each level but the
+    coarsest): :func:`galerkin` on P_l <- (I - w D_l^-1 A_l) P_l, w = 4 / (3 lmax_l), each
+    level's smoothing on the level operator just formed (:class:`Hierarchy`)."""
+    A = sp.csr_matrix(A)
+    A.sort_indices()
+    As, out, lms = [A], [], []
+    for P in Ps:
+        d = 1.0 / A.diagonal()
+        lm = lanczos_lmax(A, d, lanczos_steps)
+        Pl = (P - sp.diags((4.0 / (3.0 * lm)) * d) @ (A @ P)).tocsr()
+        Pl.eliminate_zeros()
+        Pl.sort_indices()
+        A = (Pl.T @ (A @ Pl)).tocsr()
+        A.sort_indices()
+        out.append(Pl)
+        As.append(A)
+        lms.append(lm)
+    return out, As, lms
+
+
 def lanczos_lmax(A: sp.spmatrix, dinv: np.ndarray, steps: int = 12, seed: int = 0) -> float:
     """Largest eigenvalue of D^-1 A (Lanczos on D^-1/2 A D^-1/2, deterministic start)."""
     n = A.shape[0]
@@ -216,12 +238,22 @@ class Hierarchy:
     """Level operators of one SPD block and their smoother data (numpy side)."""
 
     def __init__(self, A: sp.spmatrix, Ps: list[sp.csr_matrix], cycle: tuple[int, int] = (2, 2),
-                 ratio: float = 20.0, lanczos_steps: int = 12):
+                 ratio: float = 20.0, lanczos_steps: int = 12, smooth_prolongation: bool = False):
+        """``smooth_prolongation``: each geometric prolongation is first smoothed by one
+        damped Jacobi step on its level's operator, P_l <- (I - w D_l^-1 A_l) P_l with
+        w = 4 / (3 lmax(D_l^-1 A_l)) (the prolongator smoothing of smoothed aggregation,
+        Vanek, Mandel & Brezina 1996), so the interpolation follows the stiffness jumps
+        that a bilinear / trilinear one cuts across (bone forming inside soft tissue); the
+        coarse operators are still the Galerkin products, with a wider stencil."""
+        if smooth_prolongation:
+            Ps, As, lm = smoothed_galerkin(A, Ps, lanczos_steps)
+        else:
+            As, lm = galerkin(A, Ps), None
         self.Ps = Ps
         self.Rs = [P.T.tocsr() for P in Ps]
         for M in self.Rs:
             M.sort_indices()
-        self.As = galerkin(A, Ps)
+        self.As = As
         self.dinv = []
         for M in self.As:
             d = M.diagonal()
@@ -231,8 +263,10 @@ class Hierarchy:
             self.dinv.append(1.0 / d)
         self.pre, self.post = (int(c) for c in cycle)
         self.ratio = float(ratio)
-        self.lmax = [1.1 * lanczos_lmax(M, d, lanczos_steps) for M, d in
-                     zip(self.As[:-1], self.dinv[:-1])]
+        if lm is None:
+            lm = [lanczos_lmax(M, d, lanczos_steps) for M, d in
+                  zip(self.As[:-1], self.dinv[:-1])]
+        self.lmax = [1.1 * v for v in lm]
         self.cinv = dense_inverse(self.As[-1])
         self.sizes = [M.shape[0] for M in self.As]
         self.nnz = [M.nnz for M in self.As]
