@@ -181,6 +181,22 @@ def test_mf_mg_over_a_ramp_matches_direct_with_flat_iterations(callus):
     assert rm.iterations[-1] < rm.iterations[0]
 
 
+def test_mf_mg_coarse_levels_in_the_taichi_kernels_match_scipy(callus):
+    """``coarse`` fused / parallel: the V-cycles below the matrix-free finest level in the
+    multigrid kernels (f32 level matrices) give the scipy form's states within the solver
+    tolerance, in about as many iterations."""
+    rd = _ramp(callus, make_solver("mf-mg", rtol=1e-10, coarse="scipy", coarse_size=40), 3)
+    for form in ("fused", "parallel"):
+        solver = make_solver("mf-mg", rtol=1e-10, coarse=form, coarse_size=40)
+        rm = _ramp(callus, solver, 3)
+        assert solver._store is not None and solver._coarse_ids == {"u": 0, "p": 1}
+        for xd, xm in zip(rd.records, rm.records):
+            assert np.linalg.norm(xm - xd) <= 1e-8 * np.linalg.norm(xd), form
+        assert abs(sum(rm.iterations) - sum(rd.iterations)) <= 0.2 * sum(rd.iterations)
+    with pytest.raises(ValueError, match="coarse"):
+        make_solver("mf-mg", coarse="gpu")
+
+
 def test_mf_mg_refuses_what_it_cannot_solve(callus):
     from tcallus.linsolve.base import StepSystem
 

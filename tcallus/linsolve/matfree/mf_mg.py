@@ -61,6 +61,24 @@ class _FineOperator:
         return -s._apply(x, "p")[n_u:] + self.extra * v
 
 
+class _CoarseLevels:
+    """Levels 1..L of a :class:`Hierarchy` as a hierarchy of their own, for the Taichi
+    store (:class:`~tcallus.linsolve.multigrid.gmres.MGStore`): its V-cycle below the
+    matrix-free finest level runs in the multigrid kernels (level matrices with f32
+    values, arithmetic in f64)."""
+
+    def __init__(self, h: Hierarchy):
+        self._h = h
+        self.As, self.Ps, self.Rs = h.As[1:], h.Ps[1:], h.Rs[1:]
+        self.dinv, self.cinv = h.dinv[1:], h.cinv
+
+    def cheb(self, level: int) -> tuple[float, float]:
+        return self._h.cheb(level + 1)
+
+
+COARSE_FORMS = ("auto", "scipy", "fused", "parallel")
+
+
 class MatrixFreeMG(LinearSolver):
     """GMRES + block geometric multigrid, the finest level matrix-free (module docstring)."""
 
@@ -70,9 +88,13 @@ class MatrixFreeMG(LinearSolver):
                  u_cycle: tuple[int, int] = (2, 2), p_cycle: tuple[int, int] = (1, 1),
                  ratio: float = 20.0, coarse_size: int = 400,
                  schur: tuple[str, float] = ("bulk", 1.0), history: int = 10,
-                 smooth_prolongation: bool = True):
+                 smooth_prolongation: bool = True, coarse: str = "auto"):
         super().__init__()
+        if coarse not in COARSE_FORMS:
+            raise ValueError(f"mf-mg: coarse={coarse!r}; allowed: {', '.join(COARSE_FORMS)}")
         self.smooth_prolongation = bool(smooth_prolongation)
+        self.coarse = coarse
+        self._store = None
         if not 0.0 < rtol < 1.0:
             raise ValueError(f"mf-mg: rtol={rtol} must be in (0, 1)")
         if maxit < 1 or restart < 1:
@@ -106,8 +128,48 @@ class MatrixFreeMG(LinearSolver):
         S = system.C + sp.diags(sm)
         self._hp = self._hierarchy(S.tocsr(), self._Pp, self.p_cycle,
                                    _FineOperator(self, "p", sm))
+        self._load_coarse()
         self._Y = np.zeros((0, self.n))   # the projection history: A Y = W, W orthonormal
         self._W = np.zeros((0, self.n))
+
+    def _load_coarse(self) -> None:
+        """The coarse levels of both hierarchies into the Taichi store (``coarse``
+        "fused": one serial kernel a V-cycle, "parallel": one parallel kernel a pass, the
+        GPU form; "scipy": their V-cycles stay in :meth:`Hierarchy.vcycle`; "auto": scipy
+        on the CPU, where the three took the same time on 3D healing days at 1 mm, 10.7-
+        15.8 s a day; parallel on a GPU, so the vectors stay on the device there)."""
+        from ...runtime import current_arch
+
+        form = self.coarse
+        if form == "auto":
+            form = "scipy" if current_arch() in (None, "cpu") else "parallel"
+        self._coarse_form = form
+        self._coarse_ids = {}
+        views = []
+        for name, h in (("u", self._hu), ("p", self._hp)):
+            if form != "scipy" and len(h.As) > 1:
+                self._coarse_ids[name] = len(views)
+                views.append(_CoarseLevels(h))
+        if views:
+            from ..multigrid.gmres import MGStore
+
+            if self._store is None:
+                self._store = MGStore()
+            self._store.load(views, {})
+
+    def _vcycle(self, name: str, b: np.ndarray) -> np.ndarray:
+        """One V-cycle of hierarchy ``name`` ("u" or "p"): the finest level's smoothing
+        and residual matrix-free, the coarse levels in the store's kernels."""
+        h = self._hu if name == "u" else self._hp
+        which = self._coarse_ids.get(name)
+        if which is None:
+            return h.vcycle(b)
+        x = h.smooth(0, None, b, h.pre)
+        r = b - h.As[0] @ x
+        xc = self._store.apply(which, h.Rs[0] @ r, (h.pre, h.post),
+                               fused=self._coarse_form == "fused")
+        x = x + h.Ps[0] @ xc
+        return h.smooth(0, x, b, h.post)
 
     def _remember(self, x: np.ndarray) -> None:
         """Add a solution to the projection history of the day (mg-gmres's "project":
@@ -129,11 +191,11 @@ class MatrixFreeMG(LinearSolver):
 
     def _precondition_block(self, r: np.ndarray) -> np.ndarray:
         n_u = self.n_u
-        yp = -self._hp.vcycle(r[n_u:])
+        yp = -self._vcycle("p", r[n_u:])
         x = np.zeros(self.n)
         x[n_u:] = yp
         Qy = -self._apply(x, "coupling")[:n_u]  # the u rows of A [0; y_p]: -Q y_p
-        yu = self._hu.vcycle(r[:n_u] + Qy)
+        yu = self._vcycle("u", r[:n_u] + Qy)
         return np.concatenate([yu, yp])
 
     def _block_norms(self, x: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
