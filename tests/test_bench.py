@@ -55,3 +55,38 @@ def test_gpu_bench_case_on_the_cpu():
     assert 500 < row["bytes_per_unknown"] < 4000
     assert row["solve_iterations"] > 0 and row["diff_to_direct"] < 1e-6
     assert "3d-8" in gpu.fmt({**row, "status": "ok", "arch": "cpu"})
+
+
+@pytest.mark.slow
+def test_transfer_counter_sees_launches_host_arrays_and_copies():
+    """bench/transfers.py: a 3D day (3 mm, direct) is counted: kernel launches, numpy
+    arrays passed to kernels with their bytes, and explicit ndarray copies; nothing is
+    counted while the counter is off."""
+    from bench import transfers
+
+    counter = transfers.TrafficCounter()
+    r = transfers.count_day(counter, {"model.dimension": 3, "mechanics.kinematics": "small",
+                                      "model.voxel_size": 3.0}, warm_days=1)
+    assert r["launches"] > 0 and r["host_args"] > 0 and r["host_mb"] > 0
+    assert r["unknowns"] > 0
+    import numpy as np
+    import taichi as ti
+
+    counter.reset()
+    ti.ndarray(ti.f64, 4).from_numpy(np.zeros(4))  # off: not counted
+    assert counter.copies["to_device"] == 0
+    counter.on = True
+    ti.ndarray(ti.f64, 4).from_numpy(np.zeros(4))
+    counter.on = False
+    assert counter.copies["to_device"] == 1 and counter.copy_bytes["to_device"] == 32
+
+
+@pytest.mark.slow
+def test_mf_mg_3d_bench_operator_rows():
+    """bench/mf_mg_3d.py's operator table at 3 mm: one and many threads, both blocks."""
+    from bench import mf_mg_3d
+
+    rows = mf_mg_3d.operator_rows(3.0, repeat=2)
+    assert {(r["serial"], r["block"]) for r in rows} == {(True, "full"), (True, "u"),
+                                                         (False, "full"), (False, "u")}
+    assert all(r["ms"] > 0 and r["elements"] > 0 for r in rows)

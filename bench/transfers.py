@@ -1,0 +1,138 @@
+"""Benchmark: the host <-> device traffic of one healing day (issue 23, item 3's bench row).
+
+Per model (the 2D default at level 0, large strain; 2D small strain; the 3D voxel model
+at ``--h`` mm, small strain; each with its default solver, and with ``--solvers``
+others), one day after two warm-up days is counted:
+
+* **kernel launches** a day;
+* **host arrays passed to kernels**: numpy arrays given as ``ti.types.ndarray()``
+  arguments. On the CPU backend Taichi reads them in place (no copy), on a GPU backend
+  each is copied to the device and back around the launch: this is the traffic a GPU day
+  would carry, counted here on the CPU (calls and bytes);
+* **explicit copies**: ``Ndarray.from_numpy`` / ``to_numpy`` calls and bytes.
+
+The goal of issue 23 is a constant number of copies a day (the state in Taichi fields,
+copies only for output, checkpoints and a researcher's Python rule); this bench says how
+far each model is from it, per day and per kernel launch. It asserts nothing.
+
+Usage::
+
+    python bench/transfers.py
+    python bench/transfers.py --h 2 --solvers mf-mg
+"""
+import os
+
+os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy / scipy are imported
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+_ROOT = Path(__file__).resolve().parent.parent
+if str(_ROOT) not in sys.path:
+    sys.path.insert(0, str(_ROOT))
+
+
+class TrafficCounter:
+    """Counts kernel launches, numpy arrays passed as kernel arguments and explicit
+    ndarray copies while :attr:`on` (wraps Taichi's ``Kernel.__call__`` and
+    ``Ndarray._ndarray_from_numpy`` / ``_ndarray_to_numpy`` once per process)."""
+
+    def __init__(self):
+        import numpy as np
+        from taichi.lang import _ndarray, kernel_impl
+
+        self.on = False
+        self.reset()
+        counter = self
+        call = kernel_impl.Kernel.__call__
+
+        def counted_call(kernel, *args, **kwargs):
+            if counter.on:
+                counter.launches += 1
+                for a in list(args) + list(kwargs.values()):
+                    if isinstance(a, np.ndarray):
+                        counter.host_args += 1
+                        counter.host_bytes += a.nbytes
+            return call(kernel, *args, **kwargs)
+
+        kernel_impl.Kernel.__call__ = counted_call
+        for name, kind in (("_ndarray_from_numpy", "to_device"),
+                           ("_ndarray_to_numpy", "to_host")):
+            orig = getattr(_ndarray.Ndarray, name)
+
+            def wrapped(nd, *args, _orig=orig, _kind=kind, **kwargs):
+                if counter.on:
+                    counter.copies[_kind] += 1
+                    counter.copy_bytes[_kind] += int(nd._get_element_size()
+                                                     * np.prod(nd.shape))
+                return _orig(nd, *args, **kwargs)
+
+            setattr(_ndarray.Ndarray, name, wrapped)
+
+    def reset(self) -> None:
+        self.launches = self.host_args = self.host_bytes = 0
+        self.copies = {"to_device": 0, "to_host": 0}
+        self.copy_bytes = {"to_device": 0, "to_host": 0}
+
+
+MODELS = {
+    "2D large (default)": {},
+    "2D small": {"mechanics.kinematics": "small"},
+    "3D small": {"model.dimension": 3, "mechanics.kinematics": "small"},
+}
+
+
+def count_day(counter: TrafficCounter, keys: dict, warm_days: int = 2) -> dict:
+    from tcallus.config import Config
+    from tcallus.healing.simulation import HealingSimulation
+
+    sim = HealingSimulation(Config.default().replace(**keys))
+    state = sim.initial_state()
+    for _ in range(warm_days):
+        sim.advance(state)
+    counter.reset()
+    counter.on = True
+    try:
+        sim.advance(state)
+    finally:
+        counter.on = False
+    n = int(sim.poro.n_unknowns) if hasattr(sim.poro, "n_unknowns") else int(sim.poro.system.n)
+    sim.poro.solver.close()
+    return {"unknowns": n, "launches": counter.launches, "host_args": counter.host_args,
+            "host_mb": counter.host_bytes / 2 ** 20, "copies": dict(counter.copies),
+            "copy_mb": {k: v / 2 ** 20 for k, v in counter.copy_bytes.items()}}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--h", type=float, default=2.0, help="the 3D voxel size (mm)")
+    ap.add_argument("--solvers", nargs="*", default=[],
+                    help="also count each model with these solvers (e.g. mf-mg)")
+    args = ap.parse_args(argv)
+    from tcallus import runtime
+
+    runtime.init("cpu")
+    counter = TrafficCounter()
+    print(f"{'model':24s} {'solver':8s} {'unknowns':>9} {'launches':>8} {'host args':>9} "
+          f"{'host MB':>8} {'kB/unknown':>10} {'to dev':>6} {'to host':>7} "
+          f"{'copy MB':>7}")
+    for name, keys in MODELS.items():
+        keys = dict(keys)
+        if "model.dimension" in keys:
+            keys["model.voxel_size"] = args.h
+        for solver in ["default"] + list(args.solvers):
+            k = dict(keys) if solver == "default" else {**keys, "solver.name": solver}
+            if solver != "default" and k.get("mechanics.kinematics", "large") == "large":
+                continue  # the matrix-free solvers refuse large strain
+            r = count_day(counter, k)
+            cmb = sum(r["copy_mb"].values())
+            print(f"{name:24s} {solver:8s} {r['unknowns']:9d} {r['launches']:8d} "
+                  f"{r['host_args']:9d} {r['host_mb']:8.1f} "
+                  f"{r['host_mb'] * 1024 / r['unknowns']:10.1f} "
+                  f"{r['copies']['to_device']:6d} {r['copies']['to_host']:7d} {cmb:7.1f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
