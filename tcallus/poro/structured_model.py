@@ -132,8 +132,9 @@ class StructuredPoroModel:
         """The free blocks Kf, Qf, Hf, Lf, Mf from the element matrices, through scatter
         plans made once per model (a new set of materials costs one element kernel and
         five bincounts)."""
+        # the element matrices (3.1 kB per unknown) are not kept: the blocks are what the
+        # solvers read; the element-by-element forms below recompute them (one kernel)
         mats = self.element_matrices()
-        self._element_mats = mats
         act = self.grid.active.ravel()
         if self._scatter is None:
             from .assembly import ElementScatter
@@ -165,7 +166,7 @@ class StructuredPoroModel:
         udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)
         rows, cols = {"K": (udof, udof), "Q": (udof, en)}.get(name, (en, en))
         shape = (3 * nn if rows is udof else nn, 3 * nn if cols is udof else nn)
-        Me = self._element_mats[name + "e"][act]
+        Me = self.element_matrices()[name + "e"][act]
         r = np.repeat(rows, cols.shape[1], axis=1).ravel()
         c = np.tile(cols, (1, rows.shape[1])).ravel()
         return sp.csr_matrix((Me.ravel(), (r, c)), shape=shape)
@@ -327,7 +328,7 @@ class StructuredPoroModel:
         """The step matrix of ``dt`` (s) element by element: per active hexahedron
         [[K_e, -Q_e], [-Q_e^T, -(dt H_e + L_e + M_e)]] (32 x 32: u_x, u_y, u_z of the
         eight nodes, then their eight pressures) and its global unknowns."""
-        m = self._element_mats
+        m = self.element_matrices()
         act = self.grid.active.ravel()
         Ke, Qe = m["Ke"][act], m["Qe"][act]
         A = np.zeros((Ke.shape[0], 32, 32))
