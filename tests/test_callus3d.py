@@ -366,3 +366,27 @@ def test_shear_where_only_a_matrix_free_solver_fits_is_refused():
                                          r".*guided end's shared unknown"):
         check_run(cfg3d(**{"model.voxel_size": 0.25, "loading.peak_force": 0.0,
                            "loading.shear_force": 100.0}))
+
+
+@pytest.mark.parametrize("section", ["quarter", "half", "full"])
+def test_no_rigid_motion_is_left_free_under_the_axial_force(section):
+    """The supports of every cross-section under the axial force alone hold all six rigid
+    motions: the free stiffness is positive definite (its smallest eigenvalue well above
+    round-off). The full section, built directly (the config takes it only with a torque),
+    was free to translate along x and turn about z before: singular, its direct solves
+    passed or failed with the round-off."""
+    import scipy.sparse.linalg as spla
+
+    from tcallus.healing.voxel_mechanics import boundary_conditions
+    from tcallus.poro.structured_model import StructuredPoroModel
+
+    m = build_callus_model_3d(geo.CallusDimensions(), 3.0, section=section)
+    bc = boundary_conditions(m, force=500.0, bending_moment=0.0, torque=0.0)
+    model = StructuredPoroModel(m.grid, bc, E=np.where(m.region.ravel() == geo.CORTEX, 2e4,
+                                                       1.0), nu=0.3, perm=1e-2)
+    K = model.Kf.tocsc()
+    d = 1.0 / np.sqrt(K.diagonal())
+    Ks = (K.multiply(d[:, None]).multiply(d[None, :])).tocsc()  # unit diagonal
+    lo = spla.eigsh(Ks, k=1, sigma=-1e-3, which="LM", return_eigenvectors=False)[0]
+    assert lo > 1e-12, (section, lo)  # measured: quarter 4e-6, half 3e-8, full 8.5e-10
+    # (the full section before its x and turn were held: -1.5e-16)

@@ -89,8 +89,13 @@ def boundary_conditions(geometry: CallusModel3D, *, force: float, bending_moment
     elif not (torque or shear_force or geometry.full_length):
         # the half model: only the fracture plane's u_z and the x = 0 plane's u_x hold it,
         # so its translation along y is free; one node's u_y holds it (no load along y,
-        # so it takes no force)
-        fixed_nodes = [(_axis_line_nodes(g)[0], 1)]
+        # so it takes no force). The full section under symmetric loads (built directly,
+        # not by the config, which takes it only with a torque): its translation along x
+        # and turn about z as well, by u_x at the axis node and at its +y neighbour
+        axis_node, _, y_node = _axis_line_nodes(g)
+        fixed_nodes = [(axis_node, 1)]
+        if geometry.grid.axes[0][0] < 0:
+            fixed_nodes += [(axis_node, 0), (y_node, 0)]
     return StructuredBC(fixed=fixed, drained_nodes=drained_nodes, face_tractions=tractions,
                         fixed_nodes=fixed_nodes, tied=tied)
 

@@ -60,18 +60,16 @@ def _box(e: ti.i32, x_nodes: ti.template(), y_nodes: ti.template(), z_nodes: ti.
 
 @ti.kernel
 def element_matrices(
-    x_nodes: F64_1D, y_nodes: F64_1D, z_nodes: F64_1D, active: I32_1D,
+    x_nodes: F64_1D, y_nodes: F64_1D, z_nodes: F64_1D, elements: I32_1D,
     lam_e: F64_1D, mu_e: F64_1D, perm: F64_1D, alpha: F64_1D, storage: F64_1D,
     stab_factor: ti.f64,
     Ke: F64_3D, Qe: F64_3D, He: F64_3D, Le: F64_3D, Me: F64_3D,
 ):
-    ny = y_nodes.shape[0] - 1
-    nz = z_nodes.shape[0] - 1
-    ne = (x_nodes.shape[0] - 1) * ny * nz
     g = 1.0 / ti.sqrt(3.0)
-    for e in range(ne):
-        zero_poro_element(e, Ke, Qe, He, Le, Me)
-        if active[e] != 0:
+    for kk in range(elements.shape[0]):  # row kk: the element elements[kk] (the active
+        e = elements[kk]                 # ones: no rows for void voxels)
+        zero_poro_element(kk, Ke, Qe, He, Le, Me)
+        if e >= 0:
             hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
             lam = lam_e[e]
             mu = mu_e[e]
@@ -90,21 +88,21 @@ def element_matrices(
                         Nb, bx_, by_, bz_ = _shape(b, xi, eta, zeta, hx, hy, hz)
                         gg = ax * bx_ + ay * by_ + az * bz_
                         # K^{ij}_{ab}: lam d_i Na d_j Nb + mu (d_j Na d_i Nb + delta_ij gg)
-                        Ke[e, 3 * a, 3 * b] += w * (lam * ax * bx_ + mu * (ax * bx_ + gg))
-                        Ke[e, 3 * a, 3 * b + 1] += w * (lam * ax * by_ + mu * ay * bx_)
-                        Ke[e, 3 * a, 3 * b + 2] += w * (lam * ax * bz_ + mu * az * bx_)
-                        Ke[e, 3 * a + 1, 3 * b] += w * (lam * ay * bx_ + mu * ax * by_)
-                        Ke[e, 3 * a + 1, 3 * b + 1] += w * (lam * ay * by_ + mu * (ay * by_ + gg))
-                        Ke[e, 3 * a + 1, 3 * b + 2] += w * (lam * ay * bz_ + mu * az * by_)
-                        Ke[e, 3 * a + 2, 3 * b] += w * (lam * az * bx_ + mu * ax * bz_)
-                        Ke[e, 3 * a + 2, 3 * b + 1] += w * (lam * az * by_ + mu * ay * bz_)
-                        Ke[e, 3 * a + 2, 3 * b + 2] += w * (lam * az * bz_ + mu * (az * bz_ + gg))
-                        Qe[e, 3 * a, b] += w * alpha[e] * ax * Nb
-                        Qe[e, 3 * a + 1, b] += w * alpha[e] * ay * Nb
-                        Qe[e, 3 * a + 2, b] += w * alpha[e] * az * Nb
-                        He[e, a, b] += perm[e] * w * gg
-                        Le[e, a, b] += w * (bx * ax * bx_ + by * ay * by_ + bz * az * bz_)
-                        Me[e, a, b] += storage[e] * w * Na * Nb
+                        Ke[kk, 3 * a, 3 * b] += w * (lam * ax * bx_ + mu * (ax * bx_ + gg))
+                        Ke[kk, 3 * a, 3 * b + 1] += w * (lam * ax * by_ + mu * ay * bx_)
+                        Ke[kk, 3 * a, 3 * b + 2] += w * (lam * ax * bz_ + mu * az * bx_)
+                        Ke[kk, 3 * a + 1, 3 * b] += w * (lam * ay * bx_ + mu * ax * by_)
+                        Ke[kk, 3 * a + 1, 3 * b + 1] += w * (lam * ay * by_ + mu * (ay * by_ + gg))
+                        Ke[kk, 3 * a + 1, 3 * b + 2] += w * (lam * ay * bz_ + mu * az * by_)
+                        Ke[kk, 3 * a + 2, 3 * b] += w * (lam * az * bx_ + mu * ax * bz_)
+                        Ke[kk, 3 * a + 2, 3 * b + 1] += w * (lam * az * by_ + mu * ay * bz_)
+                        Ke[kk, 3 * a + 2, 3 * b + 2] += w * (lam * az * bz_ + mu * (az * bz_ + gg))
+                        Qe[kk, 3 * a, b] += w * alpha[e] * ax * Nb
+                        Qe[kk, 3 * a + 1, b] += w * alpha[e] * ay * Nb
+                        Qe[kk, 3 * a + 2, b] += w * alpha[e] * az * Nb
+                        He[kk, a, b] += perm[e] * w * gg
+                        Le[kk, a, b] += w * (bx * ax * bx_ + by * ay * by_ + bz * az * bz_)
+                        Me[kk, a, b] += storage[e] * w * Na * Nb
 
 
 @ti.kernel

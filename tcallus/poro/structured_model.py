@@ -110,18 +110,20 @@ class StructuredPoroModel:
 
     # assembly ---------------------------------------------------------------
     def element_matrices(self) -> dict[str, np.ndarray]:
-        """Ke (ne, 24, 24), Qe (ne, 24, 8), He, Le, Me (ne, 8, 8) from the Taichi kernel."""
+        """Ke (n, 24, 24), Qe (n, 24, 8), He, Le, Me (n, 8, 8) of the n active elements
+        (in flat element order) from the Taichi kernel."""
         from ..runtime import ensure_init
         from . import hex8
 
         ensure_init()
         g = self.grid
-        ne = g.n_elements
+        act = np.flatnonzero(g.active.ravel()).astype(np.int32)
+        ne = act.size
         lam, mu = lame(self.E, self.nu)
         out = {"Ke": np.zeros((ne, 24, 24)), "Qe": np.zeros((ne, 24, 8))}
         for k in ("He", "Le", "Me"):
             out[k] = np.zeros((ne, 8, 8))
-        hex8.element_matrices(*g.axes, g.active.ravel().astype(np.int32),
+        hex8.element_matrices(*g.axes, act if ne else np.full(1, -1, np.int32),
                               np.ascontiguousarray(lam, dtype=float),
                               np.ascontiguousarray(mu, dtype=float), self.perm, self.alpha,
                               self.storage, self.stab_factor, out["Ke"], out["Qe"], out["He"],
@@ -135,7 +137,6 @@ class StructuredPoroModel:
         # the element matrices (3.1 kB per unknown) are not kept: the blocks are what the
         # solvers read; the element-by-element forms below recompute them (one kernel)
         mats = self.element_matrices()
-        act = self.grid.active.ravel()
         if self._scatter is None:
             from .assembly import ElementScatter
 
@@ -150,9 +151,9 @@ class StructuredPoroModel:
             self._scatter = {"K": plan(ud, ud, (nu, nu)), "Q": plan(ud, pd, (nu, npr)),
                              "P": plan(pd, pd, (npr, npr))}
         sc = self._scatter
-        self.Kf = sc["K"].build(mats["Ke"][act])
-        self.Qf = sc["Q"].build(mats["Qe"][act])
-        self.Hf, self.Lf, self.Mf = (sc["P"].build(mats[k][act]) for k in ("He", "Le", "Me"))
+        self.Kf = sc["K"].build(mats["Ke"])
+        self.Qf = sc["Q"].build(mats["Qe"])
+        self.Hf, self.Lf, self.Mf = (sc["P"].build(mats[k]) for k in ("He", "Le", "Me"))
         self._LM = (self.Lf + self.Mf).tocsr()  # the pressure history term of every step
         self.version += 1
 
@@ -166,7 +167,7 @@ class StructuredPoroModel:
         udof = (3 * en[:, :, None] + np.arange(3)).reshape(-1, 24)
         rows, cols = {"K": (udof, udof), "Q": (udof, en)}.get(name, (en, en))
         shape = (3 * nn if rows is udof else nn, 3 * nn if cols is udof else nn)
-        Me = self.element_matrices()[name + "e"][act]
+        Me = self.element_matrices()[name + "e"]
         r = np.repeat(rows, cols.shape[1], axis=1).ravel()
         c = np.tile(cols, (1, rows.shape[1])).ravel()
         return sp.csr_matrix((Me.ravel(), (r, c)), shape=shape)
@@ -329,13 +330,12 @@ class StructuredPoroModel:
         [[K_e, -Q_e], [-Q_e^T, -(dt H_e + L_e + M_e)]] (32 x 32: u_x, u_y, u_z of the
         eight nodes, then their eight pressures) and its global unknowns."""
         m = self.element_matrices()
-        act = self.grid.active.ravel()
-        Ke, Qe = m["Ke"][act], m["Qe"][act]
+        Ke, Qe = m["Ke"], m["Qe"]
         A = np.zeros((Ke.shape[0], 32, 32))
         A[:, :24, :24] = Ke
         A[:, :24, 24:] = -Qe
         A[:, 24:, :24] = -Qe.transpose(0, 2, 1)
-        A[:, 24:, 24:] = -(dt * m["He"][act] + m["Le"][act] + m["Me"][act])
+        A[:, 24:, 24:] = -(dt * m["He"] + m["Le"] + m["Me"])
         return ElementBlocks(matrices=A, dofs=self._element_dofs)
 
     def run(self, times: Sequence[float], load_factors: Sequence[float],
