@@ -123,3 +123,21 @@ def splu_day(system, dt: float, unit, forces, **splu_options):
         x = lu.solve(system.rhs(F * unit, x))
         states.append(x)
     return lu, A, states, t1 - t0, time.perf_counter() - t1
+
+
+def random_voxel_model(h: float, seed: int = 7):
+    """(the 3D voxelised callus at spacing h mm, its small-strain u-p model with random
+    materials: E 1-1000 MPa, nu 0.3, k 1e-3-1e-1 mm^4/(N s), storage 1e-3 1/MPa; the
+    quarter's symmetry planes fixed, the callus surface drained), for operator checks and
+    benches."""
+    from tcallus.healing.geometry3d import build_callus_model_3d
+    from tcallus.poro.structured_model import StructuredBC, StructuredPoroModel
+
+    m3 = build_callus_model_3d(h=h)
+    rng = np.random.default_rng(seed)
+    ne = m3.grid.n_elements
+    bc = StructuredBC(fixed={(0, 0): (0,), (1, 0): (1,), (2, 0): (2,)},
+                      drained_nodes=m3.drained_nodes)
+    model = StructuredPoroModel(m3.grid, bc, E=rng.uniform(1, 1e3, ne), nu=0.3,
+                                perm=rng.uniform(1e-3, 1e-1, ne), storage=1e-3)
+    return m3, model

@@ -43,17 +43,11 @@ def operator_rows(h: float, repeat: int = 20) -> list[dict]:
     """ms per on-the-fly product at spacing h, one thread and the thread pool."""
     import numpy as np
 
-    from tcallus.healing.geometry3d import build_callus_model_3d
+    from bench.common import random_voxel_model
     from tcallus.poro.hex8_operator import HexStepOperator
-    from tcallus.poro.structured_model import StructuredBC, StructuredPoroModel
 
-    m3 = build_callus_model_3d(h=h)
-    rng = np.random.default_rng(7)
-    ne = m3.grid.n_elements
-    bc = StructuredBC(fixed={(0, 0): (0,), (1, 0): (1,), (2, 0): (2,)},
-                      drained_nodes=m3.drained_nodes)
-    model = StructuredPoroModel(m3.grid, bc, E=rng.uniform(1, 1e3, ne), nu=0.3,
-                                perm=rng.uniform(1e-3, 1e-1, ne), storage=1e-3)
+    m3, model = random_voxel_model(h)
+    rng = np.random.default_rng(8)
     x = rng.standard_normal(model.n_u + model.n_p)
     n_el = int(m3.grid.active.sum())
     rows = []

@@ -214,17 +214,11 @@ def test_mf_mg_refuses_what_it_cannot_solve(callus):
 
 def test_hex_on_the_fly_operator_equals_the_assembled_blocks():
     """The 3D operator on the voxelised callus (voids, drained nodes, face loads)."""
-    from tcallus.healing.geometry3d import build_callus_model_3d
+    from bench.common import random_voxel_model
     from tcallus.poro.hex8_operator import HexStepOperator
-    from tcallus.poro.structured_model import StructuredBC, StructuredPoroModel
 
-    m3 = build_callus_model_3d(h=3.0)
-    rng = np.random.default_rng(7)
-    ne = m3.grid.n_elements
-    bc = StructuredBC(fixed={(0, 0): (0,), (1, 0): (1,), (2, 0): (2,)},
-                      drained_nodes=m3.drained_nodes)
-    model = StructuredPoroModel(m3.grid, bc, E=rng.uniform(1, 1e3, ne), nu=0.3,
-                                perm=rng.uniform(1e-3, 1e-1, ne), storage=1e-3)
+    _, model = random_voxel_model(3.0)
+    rng = np.random.default_rng(8)
     st = model.step_system(0.05)
     x = rng.standard_normal(st.n)
     op = st.step_operator()
