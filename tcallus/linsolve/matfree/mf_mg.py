@@ -12,8 +12,8 @@ stored by the solver. The preconditioner is ``mg-gmres``'s block upper triangula
 K^-1 and S^-1 each one V-cycle with Chebyshev smoothing on D^-1 A
 (:class:`~tcallus.linsolve.multigrid.hierarchy.Hierarchy`; K's prolongations smoothed by one
 Jacobi step, ``smooth_prolongation``: on healing days the bilinear / trilinear
-interpolation cuts across the bone forming inside soft tissue, and smoothing it took 20-40 %
-fewer iterations, bench/README.md), whose finest-level
+interpolation cuts across the bone forming inside soft tissue, and smoothing it took 29-64 %
+fewer iterations a healing day in 2D and 3D, bench/README.md), whose finest-level
 products K u, Q p and C p are the matrix-free operator applied to [u; 0] and [0; p].
 The coarse levels are Galerkin products P^T A P of the assembled blocks (computed once
 per day in the setup, then only the coarse levels are kept: a quarter of the unknowns
