@@ -69,11 +69,13 @@ SOLVER_COST = {
 }
 #: the same on the 3D voxel callus (model.dimension = 3) at N0_UNKNOWNS_3D unknowns (the
 #: quarter at 1 mm; bench/healing_3d.py: ~2.0 s factorisation, ~0.056 s a solve on the
-#: 2-core box), rounded down; mf-mg from bench/axial_3d.py (2-20x the direct day)
+#: 2-core box), rounded down; mf-mg from bench/mf_mg_3d.py (healing days, session 12:
+#: 17.9 s at 1 mm, 108 s at 0.5 mm, 321,782 unknowns; before the element-wise gather and
+#: the smoothed prolongations it took 2-20x the direct day, bench/axial_3d.py)
 N0_UNKNOWNS_3D = 42686
 SOLVER_COST_3D = {
     "direct": (1.5, 0.04, 1.3),
-    "mf-mg": (1.0, 0.5, 1.1),
+    "mf-mg": (1.0, 1.2, 1.0),
     "jacobi-cg": (0.0, 20.0, 1.6),
 }
 #: grid dimension -> (the cost table, its reference unknowns)
