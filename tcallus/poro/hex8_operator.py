@@ -7,7 +7,7 @@ A = [[K, -Q], [-Q^T, -(dt H + L + M)]], from the formulas of
 2 x 2 x 2 Gauss points (strain -> stress written out): no element matrix (1,024 values
 per element) is stored, only the geometry, 5 materials per element and the node-to-
 unknown map. Each element gathers its 32 unknowns once into local arrays, keeps each Gauss
-point's shape values for the scatter pass and adds its 32 sums to the rows once (2.7-4x
+point's shape values for the scatter pass and adds its 32 sums to the rows once (2.3-3x
 faster than gathering and scattering at every Gauss point, as before; bench/mf_mg_3d.py).
 Eight colours ((i, j, k) mod 2: elements of one colour share no node)
 scattered one after another, each in parallel (on the CPU from :data:`SERIAL_BELOW`
