@@ -36,18 +36,28 @@ if str(_ROOT) not in sys.path:
 class TrafficCounter:
     """Counts kernel launches, numpy arrays passed as kernel arguments and explicit
     ndarray copies while :attr:`on` (wraps Taichi's ``Kernel.__call__`` and
-    ``Ndarray._ndarray_from_numpy`` / ``_ndarray_to_numpy`` once per process)."""
+    ``Ndarray._ndarray_from_numpy`` / ``_ndarray_to_numpy`` once per process; the
+    newest counter is the one counting)."""
+
+    _current = None  # the counter the wrappers report to (they are installed once)
 
     def __init__(self):
+        self.on = False
+        self.reset()
+        first = TrafficCounter._current is None
+        TrafficCounter._current = self
+        if first:
+            self._install()
+
+    @staticmethod
+    def _install() -> None:
         import numpy as np
         from taichi.lang import _ndarray, kernel_impl
 
-        self.on = False
-        self.reset()
-        counter = self
         call = kernel_impl.Kernel.__call__
 
         def counted_call(kernel, *args, **kwargs):
+            counter = TrafficCounter._current
             if counter.on:
                 counter.launches += 1
                 for a in list(args) + list(kwargs.values()):
@@ -62,6 +72,7 @@ class TrafficCounter:
             orig = getattr(_ndarray.Ndarray, name)
 
             def wrapped(nd, *args, _orig=orig, _kind=kind, **kwargs):
+                counter = TrafficCounter._current
                 if counter.on:
                     counter.copies[_kind] += 1
                     counter.copy_bytes[_kind] += int(nd._get_element_size()

@@ -69,40 +69,39 @@ def element_matrices(
     for kk in range(elements.shape[0]):  # row kk: the element elements[kk] (the active
         e = elements[kk]                 # ones: no rows for void voxels)
         zero_poro_element(kk, Ke, Qe, He, Le, Me)
-        if e >= 0:
-            hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
-            lam = lam_e[e]
-            mu = mu_e[e]
-            Ha = lam + 2.0 * mu
-            bx = stab_factor * hx * hx / Ha
-            by = stab_factor * hy * hy / Ha
-            bz = stab_factor * hz * hz / Ha
-            w = 0.125 * hx * hy * hz  # Gauss weight 1 x detJ
-            for q in range(8):
-                xi = (2.0 * ti.cast(q & 1, ti.f64) - 1.0) * g
-                eta = (2.0 * ti.cast((q >> 1) & 1, ti.f64) - 1.0) * g
-                zeta = (2.0 * ti.cast((q >> 2) & 1, ti.f64) - 1.0) * g
-                for a in range(8):
-                    Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
-                    for b in range(8):
-                        Nb, bx_, by_, bz_ = _shape(b, xi, eta, zeta, hx, hy, hz)
-                        gg = ax * bx_ + ay * by_ + az * bz_
-                        # K^{ij}_{ab}: lam d_i Na d_j Nb + mu (d_j Na d_i Nb + delta_ij gg)
-                        Ke[kk, 3 * a, 3 * b] += w * (lam * ax * bx_ + mu * (ax * bx_ + gg))
-                        Ke[kk, 3 * a, 3 * b + 1] += w * (lam * ax * by_ + mu * ay * bx_)
-                        Ke[kk, 3 * a, 3 * b + 2] += w * (lam * ax * bz_ + mu * az * bx_)
-                        Ke[kk, 3 * a + 1, 3 * b] += w * (lam * ay * bx_ + mu * ax * by_)
-                        Ke[kk, 3 * a + 1, 3 * b + 1] += w * (lam * ay * by_ + mu * (ay * by_ + gg))
-                        Ke[kk, 3 * a + 1, 3 * b + 2] += w * (lam * ay * bz_ + mu * az * by_)
-                        Ke[kk, 3 * a + 2, 3 * b] += w * (lam * az * bx_ + mu * ax * bz_)
-                        Ke[kk, 3 * a + 2, 3 * b + 1] += w * (lam * az * by_ + mu * ay * bz_)
-                        Ke[kk, 3 * a + 2, 3 * b + 2] += w * (lam * az * bz_ + mu * (az * bz_ + gg))
-                        Qe[kk, 3 * a, b] += w * alpha[e] * ax * Nb
-                        Qe[kk, 3 * a + 1, b] += w * alpha[e] * ay * Nb
-                        Qe[kk, 3 * a + 2, b] += w * alpha[e] * az * Nb
-                        He[kk, a, b] += perm[e] * w * gg
-                        Le[kk, a, b] += w * (bx * ax * bx_ + by * ay * by_ + bz * az * bz_)
-                        Me[kk, a, b] += storage[e] * w * Na * Nb
+        hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
+        lam = lam_e[e]
+        mu = mu_e[e]
+        Ha = lam + 2.0 * mu
+        bx = stab_factor * hx * hx / Ha
+        by = stab_factor * hy * hy / Ha
+        bz = stab_factor * hz * hz / Ha
+        w = 0.125 * hx * hy * hz  # Gauss weight 1 x detJ
+        for q in range(8):
+            xi = (2.0 * ti.cast(q & 1, ti.f64) - 1.0) * g
+            eta = (2.0 * ti.cast((q >> 1) & 1, ti.f64) - 1.0) * g
+            zeta = (2.0 * ti.cast((q >> 2) & 1, ti.f64) - 1.0) * g
+            for a in range(8):
+                Na, ax, ay, az = _shape(a, xi, eta, zeta, hx, hy, hz)
+                for b in range(8):
+                    Nb, bx_, by_, bz_ = _shape(b, xi, eta, zeta, hx, hy, hz)
+                    gg = ax * bx_ + ay * by_ + az * bz_
+                    # K^{ij}_{ab}: lam d_i Na d_j Nb + mu (d_j Na d_i Nb + delta_ij gg)
+                    Ke[kk, 3 * a, 3 * b] += w * (lam * ax * bx_ + mu * (ax * bx_ + gg))
+                    Ke[kk, 3 * a, 3 * b + 1] += w * (lam * ax * by_ + mu * ay * bx_)
+                    Ke[kk, 3 * a, 3 * b + 2] += w * (lam * ax * bz_ + mu * az * bx_)
+                    Ke[kk, 3 * a + 1, 3 * b] += w * (lam * ay * bx_ + mu * ax * by_)
+                    Ke[kk, 3 * a + 1, 3 * b + 1] += w * (lam * ay * by_ + mu * (ay * by_ + gg))
+                    Ke[kk, 3 * a + 1, 3 * b + 2] += w * (lam * ay * bz_ + mu * az * by_)
+                    Ke[kk, 3 * a + 2, 3 * b] += w * (lam * az * bx_ + mu * ax * bz_)
+                    Ke[kk, 3 * a + 2, 3 * b + 1] += w * (lam * az * by_ + mu * ay * bz_)
+                    Ke[kk, 3 * a + 2, 3 * b + 2] += w * (lam * az * bz_ + mu * (az * bz_ + gg))
+                    Qe[kk, 3 * a, b] += w * alpha[e] * ax * Nb
+                    Qe[kk, 3 * a + 1, b] += w * alpha[e] * ay * Nb
+                    Qe[kk, 3 * a + 2, b] += w * alpha[e] * az * Nb
+                    He[kk, a, b] += perm[e] * w * gg
+                    Le[kk, a, b] += w * (bx * ax * bx_ + by * ay * by_ + bz * az * bz_)
+                    Me[kk, a, b] += storage[e] * w * Na * Nb
 
 
 @ti.kernel

@@ -123,7 +123,9 @@ class StructuredPoroModel:
         out = {"Ke": np.zeros((ne, 24, 24)), "Qe": np.zeros((ne, 24, 8))}
         for k in ("He", "Le", "Me"):
             out[k] = np.zeros((ne, 8, 8))
-        hex8.element_matrices(*g.axes, act if ne else np.full(1, -1, np.int32),
+        if ne == 0:
+            return out
+        hex8.element_matrices(*g.axes, act,
                               np.ascontiguousarray(lam, dtype=float),
                               np.ascontiguousarray(mu, dtype=float), self.perm, self.alpha,
                               self.storage, self.stab_factor, out["Ke"], out["Qe"], out["He"],

@@ -216,10 +216,14 @@ class MGStore:
 
     def apply(self, which: int, b: np.ndarray, cycle: tuple[int, int],
               fused: bool = True) -> np.ndarray:
-        """One V-cycle of hierarchy ``which`` on a numpy vector (tests, CG)."""
+        """One V-cycle of hierarchy ``which`` on a numpy vector (tests, CG, the coarse
+        levels of ``mf-mg``)."""
         l0, l1 = self.ranges[which]
         n, off = self.level_rows[l0][:2]
-        bt = ti.ndarray(ti.f64, n)
+        io = self.__dict__.setdefault("_io", {})  # one vector per size: allocated once
+        bt = io.get(n)
+        if bt is None:
+            bt = io[n] = ti.ndarray(ti.f64, n)
         bt.from_numpy(np.ascontiguousarray(b, dtype=np.float64))
         kern.set_row(self.W, kern.BR * self.nv + off, bt)
         self.vcycle_levels(l0, l1, cycle, fused)
