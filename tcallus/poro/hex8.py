@@ -58,6 +58,17 @@ def _box(e: ti.i32, x_nodes: ti.template(), y_nodes: ti.template(), z_nodes: ti.
     return x_nodes[i + 1] - x_nodes[i], y_nodes[j + 1] - y_nodes[j], z_nodes[k + 1] - z_nodes[k]
 
 
+@ti.func
+def _stabilisation(e: ti.i32, lam_e: ti.template(), mu_e: ti.template(), stab: ti.f64,
+                   hx: ti.f64, hy: ti.f64, hz: ti.f64):
+    """(lam, mu, bx, by, bz) of element e: its Lame parameters and the pressure
+    stabilisation's coefficients stab h_i^2 / (lam + 2 mu) along each axis."""
+    lam = lam_e[e]
+    mu = mu_e[e]
+    Ha = lam + 2.0 * mu
+    return lam, mu, stab * hx * hx / Ha, stab * hy * hy / Ha, stab * hz * hz / Ha
+
+
 @ti.kernel
 def element_matrices(
     x_nodes: F64_1D, y_nodes: F64_1D, z_nodes: F64_1D, elements: I32_1D,
@@ -70,12 +81,7 @@ def element_matrices(
         e = elements[kk]                 # ones: no rows for void voxels)
         zero_poro_element(kk, Ke, Qe, He, Le, Me)
         hx, hy, hz = _box(e, x_nodes, y_nodes, z_nodes)
-        lam = lam_e[e]
-        mu = mu_e[e]
-        Ha = lam + 2.0 * mu
-        bx = stab_factor * hx * hx / Ha
-        by = stab_factor * hy * hy / Ha
-        bz = stab_factor * hz * hz / Ha
+        lam, mu, bx, by, bz = _stabilisation(e, lam_e, mu_e, stab_factor, hx, hy, hz)
         w = 0.125 * hx * hy * hz  # Gauss weight 1 x detJ
         for q in range(8):
             xi = (2.0 * ti.cast(q & 1, ti.f64) - 1.0) * g

@@ -20,7 +20,7 @@ import numpy as np
 import taichi as ti
 
 from .axisym_operator import COUPLING, FULL, MODES, P_BLOCK, U_BLOCK
-from .hex8 import _box, _shape
+from .hex8 import _box, _shape, _stabilisation
 from .operator_base import OnTheFlyOperator
 
 ARR = ti.types.ndarray()
@@ -42,12 +42,7 @@ def _element(e, xn: ti.template(), yn: ti.template(), zn: ti.template(),
     j = (e // nz) % ny
     k = e % nz
     hx, hy, hz = _box(e, xn, yn, zn)
-    lam = lam_e[e]
-    mu = mu_e[e]
-    Ha = lam + 2.0 * mu
-    bx = stab * hx * hx / Ha
-    by = stab * hy * hy / Ha
-    bz = stab * hz * hz / Ha
+    lam, mu, bx, by, bz = _stabilisation(e, lam_e, mu_e, stab, hx, hy, hz)
     al = alpha[e]
     kk = perm[e] * dt
     s_ = storage[e]
