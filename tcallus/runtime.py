@@ -59,7 +59,7 @@ def probe(arch: str, timeout: float = 120.0) -> bool:
         return False
     got = [ln.split()[1] for ln in r.stdout.splitlines() if ln.startswith("ARCH ")]
     return r.returncode == 0 and got == [arch]
-_state: dict = {"arch": None, "threads": None, "actual": None}
+_state: dict = {"arch": None, "threads": None, "actual": None, "generation": 0}
 #: the command line's --processes / --no-background-writer (None: not given)
 _overrides: dict = {"processes": None, "background": None, "share": None}
 
@@ -125,7 +125,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         ti.init(**kwargs)
     log.debug(banner.getvalue().strip())
     actual = _arch_in_use()
-    _state.update(arch=arch, threads=threads, actual=actual)
+    _state.update(arch=arch, threads=threads, actual=actual, generation=_state["generation"] + 1)
     if arch == "gpu" and actual == "cpu":
         log.warning("--arch gpu: no GPU device or driver here; Taichi runs on the CPU")
     log.info("taichi initialised: arch=%s (asked for %s) threads=%s", actual, arch, threads)
@@ -142,6 +142,12 @@ def _arch_in_use() -> str:
 
     name = str(impl.current_cfg().arch).rsplit(".", 1)[-1]
     return "cpu" if name in _CPU_ARCHS else name
+
+
+def generation() -> int:
+    """How many times :func:`init` has started Taichi in this process (0: not yet):
+    what Taichi made before the latest start (fields, launch contexts) is invalid."""
+    return _state["generation"]
 
 
 def ensure_init() -> None:
