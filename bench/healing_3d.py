@@ -16,6 +16,7 @@ Usage::
 
     python bench/healing_3d.py --h 2 1 --days 5
     python bench/healing_3d.py --h 2 --origins --max-days 120
+    python bench/healing_3d.py --h 0.75 --origins --only instant --max-days 10 --threads 1
 """
 import os
 
@@ -71,14 +72,14 @@ def day_rows(hs, n_days: int) -> None:
             sim.poro.solver.close()
 
 
-def origin_rows(hs, max_days: int) -> None:
+def origin_rows(hs, max_days: int, origins=ORIGINS) -> None:
     from tcallus.healing.simulation import HealingSimulation
 
     print(f"{'h mm':>5} {'origin':>12} {'2D IFS<0.01':>11} {'3D IFS<0.01':>11} "
           f"{'2D bridged':>10} {'3D bridged':>10} {'2D s':>6} {'3D s':>6} {'IFS0 2D':>8} "
           f"{'IFS0 3D':>8}")
     for h in hs:
-        for origin in ORIGINS:
+        for origin in origins:
             out = {}
             for dim in (2, 3):
                 t0 = time.perf_counter()
@@ -103,14 +104,18 @@ def main(argv=None):
     ap.add_argument("--days", type=int, default=0, help="day rows over this many days")
     ap.add_argument("--origins", action="store_true", help="the five origins' healing rows")
     ap.add_argument("--max-days", type=int, default=120)
+    ap.add_argument("--only", nargs="+", choices=ORIGINS, default=list(ORIGINS),
+                    help="the origins of the healing rows (default: all five)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="CPU threads of the Taichi kernels (default: all cores)")
     args = ap.parse_args(argv)
     from tcallus import runtime
 
-    runtime.init("cpu")
+    runtime.init("cpu", threads=args.threads)
     if args.days:
         day_rows(args.h, args.days)
     if args.origins:
-        origin_rows(args.h, args.max_days)
+        origin_rows(args.h, args.max_days, args.only)
 
 
 if __name__ == "__main__":
