@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import taichi as ti
 
 from ..grid import AxisymGrid
+from ..kernel_arrays import fill, host, kernel_array
 from ..linsolve.base import ElementBlocks, GridHints, StepSystem
 from . import elements
 from .dofs import BoundaryConditions, DofMap
@@ -231,23 +231,24 @@ class PoroSystem:
         self._sQ = _Scatter(np.repeat(gu, 4, axis=1).ravel(), np.tile(gpl, (1, 8)).ravel(), (n_u, n_p))
         self._sP = _Scatter(np.repeat(gpl, 4, axis=1).ravel(), np.tile(gpl, (1, 4)).ravel(), (n_p, n_p))
         log.debug("sparsity setup %.3f s", time.perf_counter() - t0)
-        f64 = ti.f64
-        self._r = ti.ndarray(f64, grid.r_nodes.size)
-        self._z = ti.ndarray(f64, grid.z_nodes.size)
-        self._r.from_numpy(grid.r_nodes)
-        self._z.from_numpy(grid.z_nodes)
-        self._act = ti.ndarray(ti.i32, ne)
-        self._act.from_numpy(act.astype(np.int32))
+        # the kernels' arrays: numpy on the CPU (passed by pointer, no copies), Taichi
+        # ndarrays on a GPU backend (tcallus.kernel_arrays)
+        self._r = kernel_array(grid.r_nodes.size)
+        self._z = kernel_array(grid.z_nodes.size)
+        fill(self._r, grid.r_nodes)
+        fill(self._z, grid.z_nodes)
+        self._act = kernel_array(ne, np.int32)
+        fill(self._act, act.astype(np.int32))
         #: the element kernel's material inputs: Lame constants (MPa, poro.elasticity.lame of E
         #: and nu), permeability (mm^4/(N s)), Biot alpha, storage (1/MPa)
-        self._mat = {k: ti.ndarray(f64, ne) for k in ("lam", "mu", "perm", "alpha", "storage")}
-        self._Ke = ti.ndarray(f64, (ne, 8, 8))
-        self._Qe = ti.ndarray(f64, (ne, 8, 4))
-        self._He = ti.ndarray(f64, (ne, 4, 4))
-        self._Le = ti.ndarray(f64, (ne, 4, 4))
-        self._Me = ti.ndarray(f64, (ne, 4, 4))
-        self._cent = ti.ndarray(f64, (ne, 7))
-        self._nodal = [ti.ndarray(f64, grid.n_nodes) for _ in range(3)]
+        self._mat = {k: kernel_array(ne) for k in ("lam", "mu", "perm", "alpha", "storage")}
+        self._Ke = kernel_array((ne, 8, 8))
+        self._Qe = kernel_array((ne, 8, 4))
+        self._He = kernel_array((ne, 4, 4))
+        self._Le = kernel_array((ne, 4, 4))
+        self._Me = kernel_array((ne, 4, 4))
+        self._cent = kernel_array((ne, 7))
+        self._nodal = [kernel_array(grid.n_nodes) for _ in range(3)]
         self.materials: ElementMaterials | None = None
         self.version = 0  # increments with every material update
         self._full = None  # (source of each entry, indices, indptr, shape) of matrix()
@@ -271,17 +272,17 @@ class PoroSystem:
         lam, mu = m.lame()
         values = {"lam": lam, "mu": mu, "perm": m.perm, "alpha": m.alpha, "storage": m.storage}
         for k, arr in self._mat.items():
-            arr.from_numpy(np.ascontiguousarray(values[k]))
+            fill(arr, values[k])
         t0 = time.perf_counter()
         elements.element_matrices(self._r, self._z, self._act, self._mat["lam"], self._mat["mu"],
                                   self._mat["perm"], self._mat["alpha"], self._mat["storage"],
                                   self.stab_factor, self._Ke, self._Qe, self._He, self._Le, self._Me)
-        self.K = self._sK.build(self._Ke.to_numpy())
+        self.K = self._sK.build(host(self._Ke))
         add_platen_spring(self.K, self.dofs.load_dof, self.bc.platen_stiffness)
-        self.Q = self._sQ.build(self._Qe.to_numpy())
-        self.H = self._sP.build(self._He.to_numpy())
-        self.L = self._sP.build(self._Le.to_numpy())
-        self.M = self._sP.build(self._Me.to_numpy())
+        self.Q = self._sQ.build(host(self._Qe))
+        self.H = self._sP.build(host(self._He))
+        self.L = self._sP.build(host(self._Le))
+        self.M = self._sP.build(host(self._Me))
         self.version += 1
         log.debug("assembly %.3f s (%d dofs)", time.perf_counter() - t0, self.n)
 
@@ -379,8 +380,8 @@ class PoroSystem:
         unknowns (-1 prescribed)."""
         self._no_spring("the element matrices")
         act = self.grid.active.ravel()
-        Ke, Qe = self._Ke.to_numpy()[act], self._Qe.to_numpy()[act]
-        Ce = dt * self._He.to_numpy()[act] + self._Le.to_numpy()[act] + self._Me.to_numpy()[act]
+        Ke, Qe = host(self._Ke)[act], host(self._Qe)[act]
+        Ce = dt * host(self._He)[act] + host(self._Le)[act] + host(self._Me)[act]
         A = np.zeros((Ke.shape[0], 12, 12))
         A[:, :8, :8] = Ke
         A[:, :8, 8:] = -Qe
@@ -427,6 +428,6 @@ class PoroSystem:
     def centroid_fields(self, x: np.ndarray) -> np.ndarray:
         """(n_elements, 7): eps_rr, eps_zz, eps_tt, eps_rz, p, dp/dr, dp/dz."""
         for arr, val in zip(self._nodal, self.dofs.scatter(x, self.grid)):
-            arr.from_numpy(np.ascontiguousarray(val))
+            fill(arr, val)
         elements.element_centroid_fields(self._r, self._z, self._act, *self._nodal, self._cent)
-        return self._cent.to_numpy()
+        return host(self._cent, copy=True)

@@ -25,6 +25,7 @@ import math
 import numpy as np
 import taichi as ti
 
+from ..kernel_arrays import host
 from .operator_base import OnTheFlyOperator
 
 ARR = ti.types.ndarray()
@@ -197,7 +198,7 @@ class AxisymStepOperator(OnTheFlyOperator):
         if self._version != system.version:
             o = self._nr1 + self._nz1
             for i, k in enumerate(("lam", "mu", "perm", "alpha", "storage")):
-                self._F_host[o + i * self._ne:o + (i + 1) * self._ne] = system._mat[k].to_numpy()
+                self._F_host[o + i * self._ne:o + (i + 1) * self._ne] = host(system._mat[k])
             self._F.from_numpy(self._F_host)
             self._version = system.version
         if dt is not None:
