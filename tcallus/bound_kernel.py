@@ -88,6 +88,20 @@ class BoundKernel:
                 log.debug("kernel %s launched the ordinary way: %s",
                           getattr(self.kernel, "__name__", self.kernel), exc)
 
+    def launch_with(self, *args) -> None:
+        """Launch with ``args``: those that differ from the bound ones (another object
+        for an array, another value for a scalar or a template argument) are
+        :meth:`update`\ d first, so a caller may pass its full argument list each time."""
+        if len(args) != len(self.args):
+            raise TypeError(f"{len(self.args)} arguments bound, {len(args)} given")
+        for i, (new, old) in enumerate(zip(args, self.args)):
+            if new is old:
+                continue
+            if isinstance(new, np.ndarray) or isinstance(old, np.ndarray) \
+                    or type(new) is not type(old) or new != old:
+                self.update(i, new)
+        self()
+
     def update(self, index: int, value) -> None:
         """Replace argument ``index`` by ``value`` for the next calls (a scalar, or an
         array of the same dtype and dimension: set in the bound context; anything

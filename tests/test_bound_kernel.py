@@ -106,3 +106,24 @@ def test_a_new_taichi_runtime_unbinds(monkeypatch):
     _axpy(a, b, 0.5, 1, 0, ref)
     _axpy(a, b, 0.5, 1, 0, ref)
     np.testing.assert_array_equal(out, ref)
+
+
+def test_launch_with_rebinds_only_what_changed():
+    a, b = _inputs()
+    out, ref = np.zeros(a.size), np.zeros(a.size)
+    launch = BoundKernel(_axpy, a, b, 0.5, 1, 0, out)
+    launch()
+    other = np.zeros(a.size)
+    calls = [(a, b, 0.5, 1, 0, out), (a, b, 0.9, 1, 0, out), (a, b, 0.9, 2, 0, other),
+             (a, b, 0.9, 2, 3, other), (a, b, 0.9, 2, 3, other)]
+    for args in calls:
+        launch.launch_with(*args)
+    ref_out, ref_other = np.zeros(a.size), np.zeros(a.size)
+    for args in [(a, b, 0.5, 1, 0, ref_out)] + [tuple(ref_out if x is out else ref_other
+                                                       if x is other else x for x in c)
+                                                 for c in calls]:
+        _axpy(*args)
+    np.testing.assert_array_equal(out, ref_out)
+    np.testing.assert_array_equal(other, ref_other)
+    with pytest.raises(TypeError):
+        launch.launch_with(a, b)

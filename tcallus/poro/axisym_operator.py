@@ -204,8 +204,8 @@ class AxisymStepOperator(OnTheFlyOperator):
         if dt is not None:
             self.dt = float(dt)
 
-    def apply_device(self, x, y, block: str = "full") -> None:
-        """y = A x on device vectors of n + 1 entries (``block``: "full", or "u" K u,
-        "p" -C p, "coupling" -Q p, the other rows 0)."""
-        apply_step(self._F, self._I, self._nr1, self._nz1, self._ne, self._na, self.stab,
-                   self.dt, x, y, self.serial, MODES[block])
+    def step_call(self, x, y, block: str = "full"):
+        """(kernel, arguments) of y = A x on vectors of n + 1 entries (``block``: "full",
+        or "u" K u, "p" -C p, "coupling" -Q p, the other rows 0)."""
+        return apply_step, (self._F, self._I, self._nr1, self._nz1, self._ne, self._na,
+                            self.stab, self.dt, x, y, self.serial, MODES[block])

@@ -223,8 +223,8 @@ class HexStepOperator(OnTheFlyOperator):
         if dt is not None:
             self.dt = float(dt)
 
-    def apply_device(self, x, y, block: str = "full") -> None:
+    def step_call(self, x, y, block: str = "full"):
         m = self._mat
-        apply_step(*self._axes, self._elements, self._ptr, self._node_dof, m["lam"], m["mu"],
-                   m["perm"], m["alpha"], m["storage"], self.stab, self.dt, x, y,
-                   self.serial, MODES[block])
+        return apply_step, (*self._axes, self._elements, self._ptr, self._node_dof, m["lam"],
+                            m["mu"], m["perm"], m["alpha"], m["storage"], self.stab, self.dt,
+                            x, y, self.serial, MODES[block])

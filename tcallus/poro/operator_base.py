@@ -2,23 +2,42 @@
 the numpy-level product around their device kernel."""
 import numpy as np
 
+from ..bound_kernel import BoundKernel
+
 
 class OnTheFlyOperator:
     """Subclasses set ``n``, ``serial``, ``_host`` (a CPU arch: numpy arrays are the
     kernel's memory), ``x`` / ``y`` (device vectors of n + 1) and ``_xe`` (a host vector of
-    n + 1, its last entry 0), and define ``apply_device(x, y, block)``."""
+    n + 1, its last entry 0), and define ``step_call(x, y, block)``: (kernel, arguments)
+    of the product y = A x."""
+
+    def apply_device(self, x, y, block: str = "full") -> None:
+        """y = A x on device vectors of n + 1 entries (``block``: "full", or "u" K u,
+        "p" -C p, "coupling" -Q p, the other rows 0)."""
+        kernel, args = self.step_call(x, y, block)
+        kernel(*args)
 
     def matvec(self, x: np.ndarray, block: str = "full") -> np.ndarray:
         """A x, or the block ``block`` of it ("full", "u" K u, "p" -C p, "coupling" -Q p;
         numpy in and out: on the CPU the kernel reads and writes the numpy arrays in
-        place, elsewhere they are copied to the device and back)."""
+        place, its arguments bound once per block (:mod:`tcallus.bound_kernel`: ~0.3 ms
+        of Taichi's argument handling a product); elsewhere they are copied to the device
+        and back)."""
         xe = self._xe
         xe[:-1] = x
-        ye = np.empty(self.n + 1)
         if self.serial or self._host:
-            self.apply_device(xe, ye, block)
-        else:
-            self.x.from_numpy(xe)
-            self.apply_device(self.x, self.y, block)
-            ye = self.y.to_numpy()
-        return ye[:self.n]
+            ye = self.__dict__.get("_ye")
+            if ye is None:
+                ye = self._ye = np.empty(self.n + 1)
+            launches = self.__dict__.setdefault("_launches", {})
+            kernel, args = self.step_call(xe, ye, block)
+            launch = launches.get(block)
+            if launch is None:
+                launch = launches[block] = BoundKernel(kernel, *args)
+                launch()
+            else:
+                launch.launch_with(*args)
+            return ye[:self.n].copy()
+        self.x.from_numpy(xe)
+        self.apply_device(self.x, self.y, block)
+        return self.y.to_numpy()[:self.n]
