@@ -91,7 +91,7 @@ class BoundKernel:
     def launch_with(self, *args) -> None:
         """Launch with ``args``: those that differ from the bound ones (another object
         for an array, another value for a scalar or a template argument) are
-        :meth:`update`\ d first, so a caller may pass its full argument list each time."""
+        updated first, so a caller may pass its full argument list each time."""
         if len(args) != len(self.args):
             raise TypeError(f"{len(self.args)} arguments bound, {len(args)} given")
         for i, (new, old) in enumerate(zip(args, self.args)):

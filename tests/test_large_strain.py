@@ -5,6 +5,7 @@ import logging
 import numpy as np
 import pytest
 
+from tcallus.kernel_arrays import host
 from tcallus.linsolve.base import SolverError
 from tcallus.poro import hyperelastic as hy
 from tcallus.poro.large_strain import LargeStrain, large_strain_factory
@@ -189,7 +190,7 @@ def test_axial_reaction_equals_applied_force_and_fluid_volume_balance():
         # the stabilisation term L (p - p_n) is a flux too: its rows at the drained nodes
         _, _, pn = model.system.dofs.scatter(x_old, g)
         _, _, pc = model.system.dofs.scatter(xs, g)
-        Le = model.system._Le.to_numpy()
+        Le = host(model.system._Le)
         stab = np.einsum("eab,eb->ea", Le, (pc - pn)[en])
         node = np.zeros(g.n_nodes)
         np.add.at(node, en[act].ravel(), (mj + md + stab)[act].ravel())
