@@ -250,6 +250,7 @@ class PoroSystem:
         self._cent = kernel_array((ne, 7))
         self._nodal = [kernel_array(grid.n_nodes) for _ in range(3)]
         self.materials: ElementMaterials | None = None
+        self._QT = None
         self.version = 0  # increments with every material update
         self._full = None  # (source of each entry, indices, indptr, shape) of matrix()
         #: what the step systems of this grid and these boundary conditions share
@@ -283,6 +284,7 @@ class PoroSystem:
         self.H = self._sP.build(host(self._He))
         self.L = self._sP.build(host(self._Le))
         self.M = self._sP.build(host(self._Me))
+        self._QT = None  # Q^T as CSR, made on first use (q_transpose)
         self.version += 1
         log.debug("assembly %.3f s (%d dofs)", time.perf_counter() - t0, self.n)
 
@@ -418,11 +420,21 @@ class PoroSystem:
         src, indices, indptr, shape = self._full
         return sp.csr_matrix((vals[src], indices, indptr), shape=shape)
 
+    def q_transpose(self) -> sp.csr_matrix:
+        """Q^T (n_p x n_u) as a CSR matrix with sorted indices, made once per set of
+        materials: its products sum each row in ascending column order, as the products
+        with the transposed view ``Q.T`` do (bit for bit), without making that view and
+        its checks at every call (~0.3 ms at L0)."""
+        if self._QT is None:
+            self._QT = self.Q.T.tocsr()
+            self._QT.sort_indices()
+        return self._QT
+
     def rhs(self, f_u: np.ndarray, x_old: np.ndarray) -> np.ndarray:
         """Right-hand side of a step from the load vector and previous state."""
         n_u = self.dofs.n_u
         u_old, p_old = x_old[:n_u], x_old[n_u:]
-        g = -(self.Q.T @ u_old) - (self.L @ p_old) - (self.M @ p_old)
+        g = -(self.q_transpose() @ u_old) - (self.L @ p_old) - (self.M @ p_old)
         return np.concatenate([f_u, g])
 
     def centroid_fields(self, x: np.ndarray) -> np.ndarray:

@@ -56,7 +56,8 @@ class LinearSmallStrain(Formulation):
             return Residual(b, float(np.linalg.norm(f)), float(np.linalg.norm(g)))
         st: StepSystem = self.tangent(x)
         u, p = x[:n_u], x[n_u:]
-        Ku, Qp, QTu, Cp = st.K @ u, st.Q @ p, st.Q.T @ u, st.C @ p
+        QT = self.system.q_transpose() if st.Q is self.system.Q else st.Q.T
+        Ku, Qp, QTu, Cp = st.K @ u, st.Q @ p, QT @ u, st.C @ p
         r = np.concatenate([f - (Ku - Qp), g + QTu + Cp])
         nrm = np.linalg.norm
         return Residual(r, float(nrm(Ku) + nrm(Qp) + nrm(f)),
