@@ -73,8 +73,9 @@ class BoundKernel:
     def __call__(self) -> None:
         if self.bound:
             prog, compiled, ctx, _ = self._launch
-            # a launch leaves a Taichi ndarray's slot of the context unusable (measured:
-            # the next launch reads zeros), so those are set again each time
+            # a launch leaves a Taichi ndarray's slot of the context unusable (the CPU
+            # launcher writes the allocation's raw address over it, which the next
+            # launch would take for an allocation), so those are set again each time
             for idx, value in self._ndarrays:
                 ctx.set_arg_ndarray(idx, value.arr)
             prog.launch_kernel(compiled, ctx)
