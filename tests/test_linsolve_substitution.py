@@ -134,3 +134,23 @@ def test_direct_solver_solves_with_the_compiled_double_substitution(factor):
     x_py = solver.solve(b)
     assert np.linalg.norm(x - x_py) / np.linalg.norm(x_py) < 1e-12
     assert np.linalg.norm(solver._A @ x - b) / np.linalg.norm(b) < 1e-10
+
+
+@pytest.mark.parametrize("precision", ["single", "double"])
+def test_a_new_factor_is_the_one_the_bound_solves_use(factor, precision):
+    """The solves are bound launches (tcallus.bound_kernel): after a second factor (a new
+    buffer in double, the same buffers refilled in single) is loaded, every solve is that
+    factor's, and a solve of the first factor again after reloading it."""
+    system, A, sym, mf = factor
+    A2 = system.matrix(30 * DT)  # another time step: other pressure-block values, same pattern
+    assert sym.matches(A2) and abs(A2 - A).max() > 0
+    mf2 = MultifrontalFactor(sym, A2)
+    sub = Substitution(sym, n_tasks=1)
+    b = _rhs(sym.n, 7)
+    tol = SINGLE_RTOL if precision == "single" else 1e-12
+    for fac in (mf, mf2, mf):
+        sub.load(fac.buf, precision)
+        for _ in range(2):  # the first solve binds, the second is bound
+            x = sub.solve(b, precision)
+            ref = fac._solve(b)
+            assert np.linalg.norm(x - ref) / np.linalg.norm(ref) < tol
