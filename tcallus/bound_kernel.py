@@ -201,3 +201,24 @@ def _generation() -> int:
     from . import runtime
 
     return runtime.generation()
+
+
+class BoundLaunches:
+    """The bound launches of one owner, by name: :meth:`launch` binds ``kernel(*args)``
+    on its first call under a name and afterwards launches it with ``args``, rebinding
+    only the arguments that changed (:meth:`BoundKernel.launch_with`)."""
+
+    def __init__(self):
+        self._launches: dict = {}
+
+    def __getitem__(self, name) -> BoundKernel:
+        return self._launches[name]
+
+    def launch(self, name, kernel, *args) -> None:
+        """kernel(*args), bound under ``name``."""
+        bound = self._launches.get(name)
+        if bound is None:
+            bound = self._launches[name] = BoundKernel(kernel, *args)
+            bound()
+        else:
+            bound.launch_with(*args)

@@ -2,7 +2,7 @@
 the numpy-level product around their device kernel."""
 import numpy as np
 
-from ..bound_kernel import BoundKernel
+from ..bound_kernel import BoundLaunches
 
 
 class OnTheFlyOperator:
@@ -29,14 +29,9 @@ class OnTheFlyOperator:
             ye = self.__dict__.get("_ye")
             if ye is None:
                 ye = self._ye = np.empty(self.n + 1)
-            launches = self.__dict__.setdefault("_launches", {})
+                self._launches = BoundLaunches()
             kernel, args = self.step_call(xe, ye, block)
-            launch = launches.get(block)
-            if launch is None:
-                launch = launches[block] = BoundKernel(kernel, *args)
-                launch()
-            else:
-                launch.launch_with(*args)
+            self._launches.launch(block, kernel, *args)
             return ye[:self.n].copy()
         self.x.from_numpy(xe)
         self.apply_device(self.x, self.y, block)

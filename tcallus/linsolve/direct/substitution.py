@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...bound_kernel import BoundKernel
+from ...bound_kernel import BoundLaunches
 from . import solve_kernels as sk
 
 
@@ -59,11 +59,11 @@ class Substitution:
         #: the factor per precision ("single", "double"): (row layout for the forward
         #: substitution, column layout for the backward one)
         self.factors: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        # the right-hand side and solution buffers of the bound launches (one per
-        # precision: the factor arrays are bound with them)
+        # the right-hand side and solution buffers of the bound launches (one launch per
+        # precision, each bound with its factor arrays: tcallus.bound_kernel)
         self._b = np.zeros(sym.n)
         self._x = np.zeros(sym.n)
-        self._launches: dict[str, BoundKernel] = {}
+        self._launches = BoundLaunches()
 
     @property
     def bwd(self) -> np.ndarray | None:
@@ -100,23 +100,16 @@ class Substitution:
         else:
             raise ValueError(f"precision={precision!r}: single or double")
         self.factors[precision] = (fwd, bwd)
-        launch = self._launches.get(precision)
-        if launch is not None:  # the factor arrays of this precision may be new ones
-            launch.update(4, fwd)
-            launch.update(5, bwd)
 
     def solve(self, b: np.ndarray, precision: str = "single") -> np.ndarray:
         """x ~ A^-1 b with the loaded factor of ``precision`` (sums in float64)."""
         if precision not in self.factors:
             raise RuntimeError(f"Substitution.solve({precision!r}) before load()")
-        launch = self._launches.get(precision)
-        if launch is None:
-            fwd, bwd = self.factors[precision]
-            launch = self._launches[precision] = BoundKernel(
-                sk.substitute, self._b, self._x, self.y, self.order, fwd, bwd,
-                self.own_start, self.own_size, self.fac_off, self.bnd_ptr, self.bnd_pos,
-                self.top_index, self.task_first, self.task_end, self.tops, self.top_pos,
-                self.sign, self.acc, self.delta, self.task_first.size <= 1)
+        fwd, bwd = self.factors[precision]  # a new factor's arrays are bound again
         self._b[:] = b
-        launch()
+        self._launches.launch(
+            precision, sk.substitute, self._b, self._x, self.y, self.order, fwd, bwd,
+            self.own_start, self.own_size, self.fac_off, self.bnd_ptr, self.bnd_pos,
+            self.top_index, self.task_first, self.task_end, self.tops, self.top_pos,
+            self.sign, self.acc, self.delta, self.task_first.size <= 1)
         return self._x.copy()

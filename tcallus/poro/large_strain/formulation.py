@@ -16,7 +16,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ...bound_kernel import BoundKernel
+from ...bound_kernel import BoundLaunches
 from ...linsolve.base import SolverError, StepSystem
 from .. import gather_kernels as gk
 from .. import large_strain_kernels as lsk
@@ -31,8 +31,6 @@ from .stimuli import centroid_kinematics, large_strain_stimuli
 STIMULUS_STRAINS = ("green-lagrange", "logarithmic")
 _LAWS = {"svk": lsk.LAW_SVK, "neo-hookean": lsk.LAW_NEO_HOOKEAN}
 _VERSIONS = itertools.count(1)
-#: the position of dt among the arguments of the element kernel
-_DT_ARGUMENT = 7
 
 
 class NonPositiveJacobian(SolverError):
@@ -144,7 +142,7 @@ class LargeStrain(Formulation):
         self.newton_rtol = None if newton_rtol is None else float(newton_rtol)
         self._cached = None
         #: the element and gather kernels with their arguments bound (bound_kernel)
-        self._launches: dict = {}
+        self._launches = BoundLaunches()
         #: seconds in the element kernel + scatter (residual, tangent), measured
         self.stats = {"residual_s": 0.0, "tangent_s": 0.0, "residuals": 0, "tangents": 0,
                       "krylov_iterations": 0, "krylov_s": 0.0,
@@ -240,16 +238,11 @@ class LargeStrain(Formulation):
             self._to_nodes(self._x_n, (self._nodal[3], self._nodal[4], np.empty(g.n_nodes)))
             self._nodal_n = True
         self._to_nodes(x, self._nodal[:3])
-        launch = self._launches.get(("element", want_tangent))
-        if launch is None:  # the arrays are this formulation's own: bound once
-            launch = self._launches[("element", want_tangent)] = BoundKernel(
-                lsk.element_residual_tangent, s._r, s._z, s._act, f["lam"], f["mu"],
-                f["perm"], _LAWS[self.solid], self._dt, *self._nodal, int(want_tangent),
-                f["fs"], f["fp"], f["mj"], f["md"], f["jmin"], f["Ke"], f["Qe"], f["He"],
-                f["Ge"])
-        else:
-            launch.update(_DT_ARGUMENT, self._dt)
-        launch()
+        self._launches.launch(
+            ("element", want_tangent), lsk.element_residual_tangent, s._r, s._z, s._act,
+            f["lam"], f["mu"], f["perm"], _LAWS[self.solid], self._dt, *self._nodal,
+            int(want_tangent), f["fs"], f["fp"], f["mj"], f["md"], f["jmin"], f["Ke"],
+            f["Qe"], f["He"], f["Ge"])
         jmin = f["jmin"]
         act = g.active.ravel()
         bad = act & ~(jmin > 0)
@@ -306,14 +299,8 @@ class LargeStrain(Formulation):
         out = (np.empty(self.n_u), np.empty(self.n_u), np.empty(n_p), np.empty(n_p))
         vals = [f[k].reshape(-1) for k in ("fs", "fp", "mj", "md")]
         pu, pp = pl["u"], pl["p"]
-        launch = self._launches.get("residual")
-        if launch is None:
-            launch = self._launches["residual"] = BoundKernel(
-                gk.gather_residual, *vals, pu.src, pu.ptr, pp.src, pp.ptr, *out)
-        else:  # fresh outputs: the caller keeps them
-            for i, o in enumerate(out):
-                launch.update(8 + i, o)
-        launch()
+        self._launches.launch("residual", gk.gather_residual, *vals, pu.src, pu.ptr, pp.src,
+                              pp.ptr, *out)
         for plan, v, o in zip((pu, pu, pp, pp), vals, out):
             plan.fix_long(v, o)
         return out
@@ -331,15 +318,8 @@ class LargeStrain(Formulation):
         L = s.L
         vk, vq, vh, vg = (f[k].reshape(-1) for k in ("Ke", "Qe", "He", "Ge"))
         pk, pq, pp = pl["K"], pl["Q"], pl["P"]
-        launch = self._launches.get("tangent")
-        if launch is None:
-            launch = self._launches["tangent"] = BoundKernel(
-                gk.gather_tangent, vk, vq, vh, vg, pk.src, pk.ptr, pq.src, pq.ptr, pp.src,
-                pp.ptr, L.data, dk, dq, dc, dg)
-        else:  # fresh outputs (a kept step system keeps its own); L may be new
-            for i, a in enumerate((L.data, dk, dq, dc, dg)):
-                launch.update(10 + i, a)
-        launch()
+        self._launches.launch("tangent", gk.gather_tangent, vk, vq, vh, vg, pk.src, pk.ptr,
+                              pq.src, pq.ptr, pp.src, pp.ptr, L.data, dk, dq, dc, dg)
         pk.fix_long(vk, dk)
         pq.fix_long(vq, dq)
         pq.fix_long(vg, dg)
