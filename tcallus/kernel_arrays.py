@@ -14,22 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from .runtime import on_cpu
+
 _TI_DTYPES = {np.dtype(np.float64): "f64", np.dtype(np.float32): "f32",
               np.dtype(np.int32): "i32", np.dtype(np.int64): "i64"}
-
-
-def on_host() -> bool:
-    """Whether kernels run on the host (the CPU backend, or Taichi not started yet)."""
-    from .runtime import current_arch
-
-    return current_arch() in (None, "cpu")
+_NP_DTYPES = {v: k for k, v in _TI_DTYPES.items()}
 
 
 def kernel_array(shape, dtype=np.float64):
     """A zeroed array of ``shape`` for kernel arguments: numpy on the CPU, a Taichi
     ndarray on a GPU backend."""
     dtype = np.dtype(dtype)
-    if on_host():
+    if on_cpu():
         return np.zeros(shape, dtype=dtype)
     import taichi as ti
 
@@ -53,6 +49,5 @@ def host(arr, copy: bool = False) -> np.ndarray:
 
 
 def _numpy_dtype(arr) -> np.dtype:
-    inv = {v: k for k, v in _TI_DTYPES.items()}
     name = str(arr.dtype).rsplit(".", 1)[-1]
-    return inv.get(name, np.dtype(np.float64))
+    return _NP_DTYPES.get(name, np.dtype(np.float64))

@@ -161,6 +161,11 @@ def current_arch() -> str | None:
     return _state["actual"]
 
 
+def on_cpu() -> bool:
+    """Whether kernels run on the CPU backend (or Taichi has not started yet)."""
+    return _state["actual"] in (None, "cpu")
+
+
 def requested_arch() -> str | None:
     """The ``arch`` given to :func:`init`."""
     return _state["arch"]

@@ -26,10 +26,10 @@ class OnTheFlyOperator:
         xe = self._xe
         xe[:-1] = x
         if self.serial or self._host:
-            ye = self.__dict__.get("_ye")
-            if ye is None:
-                ye = self._ye = np.empty(self.n + 1)
+            if getattr(self, "_ye", None) is None:  # the bound launches' output buffer
+                self._ye = np.empty(self.n + 1)
                 self._launches = BoundLaunches()
+            ye = self._ye
             kernel, args = self.step_call(xe, ye, block)
             self._launches.launch(block, kernel, *args)
             return ye[:self.n].copy()

@@ -14,6 +14,7 @@ import time
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from ...runtime import on_cpu
 from ..base import LinearSolver, SolverError
 
 log = logging.getLogger(__name__)
@@ -235,7 +236,7 @@ class DirectSolver(LinearSolver):
             # below the team-solve size: the float64 row layout (one more copy of the
             # factor) stays small next to the factor itself
             if (self.compiled_solves and self._A.shape[0] < self.TEAM_SOLVE_MIN_UNKNOWNS
-                    and _on_cpu()):
+                    and on_cpu()):
                 return self._compiled_solve(rhs, "double")
             return self._mf.solve(rhs)
         if self._perm is None:
@@ -253,7 +254,7 @@ class DirectSolver(LinearSolver):
         if self._mf is not None and single:
             # on a GPU backend the serial substitution loops and the host-to-device
             # copy of the factor per call would cost more than they save
-            if _on_cpu():
+            if on_cpu():
                 return self._compiled_solve(rhs, "single")
         return self._apply(rhs)
 
@@ -295,12 +296,6 @@ class DirectSolver(LinearSolver):
             raise SolverError(f"direct: relative residual {res:.2e} > 1e-6 (ill-conditioned "
                               "system: check for extreme material contrasts)")
         return x, 0
-
-
-def _on_cpu() -> bool:
-    from ...runtime import current_arch
-
-    return current_arch() in (None, "cpu")
 
 
 def _hints(system):
