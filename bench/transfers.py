@@ -67,6 +67,23 @@ class TrafficCounter:
             return call(kernel, *args, **kwargs)
 
         kernel_impl.Kernel.__call__ = counted_call
+
+        # a bound launch (tcallus.bound_kernel, CPU only) bypasses Kernel.__call__
+        from tcallus.bound_kernel import BoundKernel
+
+        bound_call = BoundKernel.__call__
+
+        def counted_bound(bk):
+            counter = TrafficCounter._current
+            if counter.on and bk.bound:
+                counter.launches += 1
+                for a in bk.args:
+                    if isinstance(a, np.ndarray):
+                        counter.host_args += 1
+                        counter.host_bytes += a.nbytes
+            return bound_call(bk)
+
+        BoundKernel.__call__ = counted_bound
         for name, kind in (("_ndarray_from_numpy", "to_device"),
                            ("_ndarray_to_numpy", "to_host")):
             orig = getattr(_ndarray.Ndarray, name)
@@ -120,10 +137,16 @@ def main(argv=None):
     ap.add_argument("--h", type=float, default=2.0, help="the 3D voxel size (mm)")
     ap.add_argument("--solvers", nargs="*", default=[],
                     help="also count each model with these solvers (e.g. mf-mg)")
+    ap.add_argument("--emulate-device", action="store_true",
+                    help="take a GPU backend's code paths on the CPU (runtime.init("
+                         "emulate_device=True)): the kernel arrays as Taichi ndarrays, no "
+                         "bound launches, the parallel forms; what a GPU day would copy")
     args = ap.parse_args(argv)
     from tcallus import runtime
 
-    runtime.init("cpu")
+    runtime.init("cpu", emulate_device=args.emulate_device)
+    print("code paths:", "a GPU backend's (emulated on the CPU)" if args.emulate_device
+          else "the CPU backend's")
     counter = TrafficCounter()
     print(f"{'model':24s} {'solver':8s} {'unknowns':>9} {'launches':>8} {'host args':>9} "
           f"{'host MB':>8} {'kB/unknown':>10} {'to dev':>6} {'to host':>7} "

@@ -146,8 +146,8 @@ class BoundKernel:
 
         from . import runtime
 
-        if runtime.current_arch() != "cpu":
-            raise _Unbindable("not on the CPU")
+        if not runtime.on_cpu():
+            raise _Unbindable("not on the CPU (or emulating a device)")
         primal = _primal(self.kernel)
         if primal is None or primal.return_type is not None or \
                 getattr(primal, "has_print", False):

@@ -59,7 +59,11 @@ def probe(arch: str, timeout: float = 120.0) -> bool:
         return False
     got = [ln.split()[1] for ln in r.stdout.splitlines() if ln.startswith("ARCH ")]
     return r.returncode == 0 and got == [arch]
-_state: dict = {"arch": None, "threads": None, "actual": None, "generation": 0}
+_state: dict = {"arch": None, "threads": None, "actual": None, "generation": 0,
+                "emulate": False}
+#: the environment variable that makes a CPU run take a GPU backend's code paths
+#: (:func:`init`'s ``emulate_device``)
+EMULATE_ENV = "TCALLUS_EMULATE_DEVICE"
 #: the command line's --processes / --no-background-writer (None: not given)
 _overrides: dict = {"processes": None, "background": None, "share": None}
 
@@ -72,7 +76,8 @@ def default_cache_dir() -> str:
     return str(Path.home() / ".cache" / "tcallus" / "taichi")
 
 
-def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> str:
+def init(arch: str = "cpu", threads: int | None = None, debug: bool = False,
+         emulate_device: bool | None = None) -> str:
     """Initialise Taichi once (f64, offline cache on).
 
     Parameters
@@ -81,6 +86,11 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         is not present raises :class:`~tcallus.errors.InputError` before anything runs;
         ``gpu`` takes the best one present and falls back to the CPU with one warning.
     threads : CPU worker threads (default: all cores).
+    emulate_device : on the CPU backend, take the code paths of a GPU backend anyway
+        (:func:`on_cpu` False: kernel arrays are Taichi ndarrays copied to and from
+        numpy, no bound launches, the parallel loop forms): a GPU run's data paths and
+        host <-> device copies, tested and counted on a machine without a GPU. None
+        (default): the environment variable ``TCALLUS_EMULATE_DEVICE`` (``1`` on).
 
     Calling again with the same settings is a no-op; with different settings
     Taichi is reset (fields made earlier become invalid, so only entry points
@@ -95,7 +105,11 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
                          f"{', '.join(ARCHS)}")
     if threads is not None and threads < 1:
         raise ValueError(f"threads={threads} must be >= 1")
-    if _state["arch"] == arch and _state["threads"] == threads:
+    if emulate_device is None:
+        emulate_device = os.environ.get(EMULATE_ENV, "") not in ("", "0")
+    emulate_device = bool(emulate_device)
+    if (_state["arch"] == arch and _state["threads"] == threads
+            and _state["emulate"] == emulate_device):
         return arch
     # a GPU backend is tried in a subprocess first (an absent driver may crash the
     # process); a named one that is not here is refused before anything runs
@@ -125,10 +139,12 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         ti.init(**kwargs)
     log.debug(banner.getvalue().strip())
     actual = _arch_in_use()
-    _state.update(arch=arch, threads=threads, actual=actual, generation=_state["generation"] + 1)
+    _state.update(arch=arch, threads=threads, actual=actual, generation=_state["generation"] + 1,
+                  emulate=emulate_device and actual == "cpu")
     if arch == "gpu" and actual == "cpu":
         log.warning("--arch gpu: no GPU device or driver here; Taichi runs on the CPU")
-    log.info("taichi initialised: arch=%s (asked for %s) threads=%s", actual, arch, threads)
+    log.info("taichi initialised: arch=%s (asked for %s) threads=%s%s", actual, arch, threads,
+             " (emulating a device: the GPU code paths)" if _state["emulate"] else "")
     return actual
 
 
@@ -162,8 +178,15 @@ def current_arch() -> str | None:
 
 
 def on_cpu() -> bool:
-    """Whether kernels run on the CPU backend (or Taichi has not started yet)."""
-    return _state["actual"] in (None, "cpu")
+    """Whether kernels run on the CPU backend (or Taichi has not started yet) and take
+    its code paths: numpy arrays as the kernels' memory, bound launches, the serial loop
+    forms. False on a GPU backend, and on the CPU when :func:`init` emulates a device."""
+    return _state["actual"] in (None, "cpu") and not _state["emulate"]
+
+
+def emulating_device() -> bool:
+    """Whether the CPU backend takes a GPU backend's code paths (:func:`init`)."""
+    return bool(_state["emulate"])
 
 
 def requested_arch() -> str | None:

@@ -259,3 +259,57 @@ def test_mf_mg_on_the_3d_column_matches_direct():
     for a, b in zip(xm, xd):
         assert np.linalg.norm(a - b) <= 1e-8 * np.linalg.norm(b)
     assert 0 < model.solver.stats["iterations"] < 3 * 40
+
+
+def test_mf_mg_device_vectors_precondition_as_the_host_form(callus):
+    """The device form of the block preconditioner (:mod:`tcallus.linsolve.matfree.
+    mf_mg_device`: the finest level's Chebyshev smoothing, the level-0 transfers and the
+    coarse passes in kernels on device vectors) applies the host form's operator
+    (coarse levels in the same store) to round-off."""
+    *_, system, _, _ = callus
+    st = system.step_system(DT)
+    host = make_solver("mf-mg", coarse="parallel", coarse_size=40)
+    dev = make_solver("mf-mg", coarse="parallel", coarse_size=40, vectors="device")
+    for s in (host, dev):
+        s.prepare(st)
+        s._op = st.step_operator()
+    assert host._device is None and dev._device is not None
+    r = np.random.default_rng(3).standard_normal(st.n)
+    want = host._precondition_block(r)
+    d = dev._device
+    d.put("s", r)
+    d.precondition(dev, d.vec["s"], d.vec["z"])
+    got = d.get("z")
+    assert np.abs(got - want).max() <= 1e-11 * np.abs(want).max()
+    # the block norms of the stopping rule
+    x = np.random.default_rng(4).standard_normal(st.n)
+    d.put("x", x)
+    d.put("rhs", r)
+    np.testing.assert_allclose(d.block_norms(dev), host._block_norms(x, r), rtol=1e-12)
+
+
+def test_mf_mg_device_vectors_over_a_ramp_match_the_host_form(callus):
+    """A ramp solved with the vectors on the device: the host form's states within the
+    solver tolerance, about as many iterations; a constant number of vector copies a
+    solve (the right-hand side and start in, the solution out, the projection's products)."""
+    rh = _ramp(callus, make_solver("mf-mg", rtol=1e-10, coarse="parallel", coarse_size=40), 4)
+    solver = make_solver("mf-mg", rtol=1e-10, coarse="parallel", coarse_size=40,
+                         vectors="device")
+    rd = _ramp(callus, solver, 4)
+    for xh, xd in zip(rh.records, rd.records):
+        assert np.linalg.norm(xd - xh) <= 1e-8 * np.linalg.norm(xh)
+    assert abs(sum(rd.iterations) - sum(rh.iterations)) <= 0.2 * sum(rh.iterations) + 2
+    assert solver._device.host_copies == 3 * 4  # x0, rhs in; x out: per solve
+    with pytest.raises(ValueError, match="vectors"):
+        make_solver("mf-mg", vectors="gpu")
+
+
+def test_mf_mg_device_vectors_on_the_3d_column():
+    model = c3.column_model(16, E=1.0, nu=0.2, k=1e-2, h=1.0, sigma0=0.1)
+    times = [0.05, 0.1, 0.15]
+    xd = model.run(times, [1.0, 1.0, 1.0])
+    model.solver = make_solver("mf-mg", rtol=1e-10, vectors="device", coarse_size=40)
+    xm = model.run(times, [1.0, 1.0, 1.0])
+    for a, b in zip(xm, xd):
+        assert np.linalg.norm(a - b) <= 1e-8 * np.linalg.norm(b)
+    assert model.solver._device is not None

@@ -85,6 +85,10 @@ def test_solve_before_load_is_refused(factor):
 
 
 def test_direct_solver_precondition(factor):
+    from tcallus import runtime
+
+    if not runtime.on_cpu():  # a GPU backend (or its emulation) solves in double
+        pytest.skip("the compiled single-precision substitution is the CPU backend's path")
     system, A, sym, mf = factor
     solver = DirectSolver(processes=1)
     solver.prepare(system.step_system(DT))

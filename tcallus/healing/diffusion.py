@@ -191,7 +191,7 @@ def solver_options(n_max: float, safety: float, loop: Optional[str]) -> str:
     if not 0.0 < safety <= 1.0:
         raise ValueError(f"safety={safety} must lie in (0, 1]")
     if loop is None:
-        loop = "fused" if runtime.current_arch() == "cpu" else "parallel"
+        loop = "fused" if runtime.on_cpu() else "parallel"
     if loop not in _LOOPS:
         raise ValueError(f"loop={loop!r}; allowed: {', '.join(_LOOPS)}")
     return loop

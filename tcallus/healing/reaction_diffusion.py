@@ -411,7 +411,7 @@ class _Base:
         if not (0.0 < reaction_step <= 1.0):
             raise ValueError(f"reaction_step={reaction_step} must lie in (0, 1]")
         if loop is None:
-            loop = "fused" if runtime.current_arch() == "cpu" else "parallel"
+            loop = "fused" if runtime.on_cpu() else "parallel"
         if loop not in _LOOPS:
             raise ValueError(f"loop={loop!r}; allowed: {', '.join(_LOOPS)}")
         self.grid, self.n_max, self.planar = grid, float(n_max), bool(planar)

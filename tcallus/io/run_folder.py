@@ -25,7 +25,7 @@ from ..errors import InputError, signal_of
 from .preflight import check_run
 from ..healing.simulation import HealingSimulation
 from ..config.hashing import HASH_FORMAT
-from ..runtime import background_writer, current_arch, requested_arch
+from ..runtime import background_writer, current_arch, emulating_device, requested_arch
 from .checkpoint import CHECKPOINT, checkpoint_arrays, load_checkpoint, write_checkpoint
 from .lock import folder_lock
 from .writers import (FieldWriter, HistoryWriter, atomic_write_text, read_history, summarise,
@@ -321,6 +321,8 @@ def _run_locked(config, out: Path, command_line, quiet, label, simulation, resum
                  "tcallus_version": __version__, "config_hash": config.hash(),
                  "config_hash_format": HASH_FORMAT,
                  "arch": current_arch(), "arch_requested": requested_arch()}
+        if emulating_device():
+            extra["arch_emulated_device"] = True  # the GPU code paths on the CPU
         if error:
             extra["error"] = error
         extra.update(interrupt)

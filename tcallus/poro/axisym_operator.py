@@ -160,7 +160,7 @@ class AxisymStepOperator(OnTheFlyOperator):
     and the colour lists once per system; the materials per :meth:`load`."""
 
     def __init__(self, system, serial=None):
-        from ..runtime import current_arch, ensure_init
+        from ..runtime import ensure_init, on_cpu
 
         ensure_init()
         g = system.grid
@@ -184,11 +184,11 @@ class AxisymStepOperator(OnTheFlyOperator):
         self._F_host = np.concatenate([g.r_nodes, g.z_nodes, np.zeros(5 * g.n_elements)])
         self._F = ti.ndarray(f64, self._F_host.size)
         self.stab = float(system.stab_factor)
-        self.serial = (current_arch() in (None, "cpu")) if serial is None else bool(serial)
+        self.serial = on_cpu() if serial is None else bool(serial)
         self.x = ti.ndarray(f64, self.n + 1)
         self.y = ti.ndarray(f64, self.n + 1)
         self._xe = np.zeros(self.n + 1)  # host vector, its last entry 0
-        self._host = current_arch() in (None, "cpu")
+        self._host = on_cpu()
         self.dt = 0.0
         self._version = None
         self.load(system)

@@ -166,7 +166,7 @@ class HexStepOperator(OnTheFlyOperator):
     :class:`~tcallus.poro.axisym_operator.AxisymStepOperator`."""
 
     def __init__(self, model, serial=None):
-        from ..runtime import current_arch, ensure_init
+        from ..runtime import ensure_init, on_cpu
 
         ensure_init()
         g = model.grid
@@ -197,9 +197,9 @@ class HexStepOperator(OnTheFlyOperator):
         self._version = None
         self._load_materials(model)
         self.stab = float(model.stab_factor)
-        cpu = current_arch() in (None, "cpu")
+        cpu = on_cpu()
         self.serial = (cpu and e.size < SERIAL_BELOW) if serial is None else bool(serial)
-        self._host = current_arch() in (None, "cpu")
+        self._host = cpu
         self.x = ti.ndarray(f64, self.n + 1)
         self.y = ti.ndarray(f64, self.n + 1)
         self._xe = np.zeros(self.n + 1)

@@ -48,7 +48,7 @@ PAPER = {
 def default_jobs(n_scenarios: int) -> int:
     from .. import runtime
 
-    if runtime.current_arch() not in (None, "cpu"):
+    if not runtime.on_cpu():
         return 1  # one accelerator: run scenarios one after another
     return max(1, min(n_scenarios, os.cpu_count() or 1))
 

@@ -86,9 +86,9 @@ class SchurJacobiCG(LinearSolver):
         self._u_prev = None
 
     def _setup(self, system):
-        from ...runtime import current_arch
+        from ...runtime import on_cpu
 
-        fused = self.fused if self.fused is not None else (current_arch() in (None, "cpu"))
+        fused = self.fused if self.fused is not None else on_cpu()
         ikey = (system.structure, system.version)
         if ikey != self._inner_key:  # K does not depend on dt
             self._inner = TaichiJacobiPCG(system.K, fused)

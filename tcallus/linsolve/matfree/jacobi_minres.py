@@ -92,7 +92,7 @@ class JacobiMinres(LinearSolver):
         if self.fused is None:
             from ... import runtime
 
-            self._fused = runtime.current_arch() in (None, "cpu") and system.n < FUSED_BELOW
+            self._fused = runtime.on_cpu() and system.n < FUSED_BELOW
         else:
             self._fused = bool(self.fused)
 

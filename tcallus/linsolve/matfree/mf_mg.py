@@ -77,6 +77,9 @@ class _CoarseLevels:
 
 
 COARSE_FORMS = ("auto", "scipy", "fused", "parallel")
+#: where the solve keeps its vectors: numpy on the host, or device ndarrays
+#: (:mod:`.mf_mg_device`); "auto": the host on the CPU backend, the device elsewhere
+VECTOR_FORMS = ("auto", "host", "device")
 
 
 class MatrixFreeMG(LinearSolver):
@@ -88,10 +91,15 @@ class MatrixFreeMG(LinearSolver):
                  u_cycle: tuple[int, int] = (2, 2), p_cycle: tuple[int, int] = (1, 1),
                  ratio: float = 20.0, coarse_size: int = 400,
                  schur: tuple[str, float] = ("bulk", 1.0), history: int = 10,
-                 smooth_prolongation: bool = True, coarse: str = "auto"):
+                 smooth_prolongation: bool = True, coarse: str = "auto",
+                 vectors: str = "auto"):
         super().__init__()
         if coarse not in COARSE_FORMS:
             raise ValueError(f"mf-mg: coarse={coarse!r}; allowed: {', '.join(COARSE_FORMS)}")
+        if vectors not in VECTOR_FORMS:
+            raise ValueError(f"mf-mg: vectors={vectors!r}; allowed: {', '.join(VECTOR_FORMS)}")
+        self.vectors = vectors
+        self._device = None  # the device vectors (mf_mg_device.DeviceSolve)
         self.smooth_prolongation = bool(smooth_prolongation)
         self.coarse = coarse
         self._store = None
@@ -123,6 +131,7 @@ class MatrixFreeMG(LinearSolver):
             self._P_key = system.structure
         self.n, self.n_u = system.n, system.n_u
         sm = system.schur_mass(*self.schur)
+        self._schur_diag = sm
         self._hu = self._hierarchy(system.K, self._Pu, self.u_cycle, _FineOperator(self, "u"),
                                    self.smooth_prolongation)
         S = system.C + sp.diags(sm)
@@ -131,6 +140,22 @@ class MatrixFreeMG(LinearSolver):
         self._load_coarse()
         self._Y = np.zeros((0, self.n))   # the projection history: A Y = W, W orthonormal
         self._W = np.zeros((0, self.n))
+        if self._on_device():
+            from .mf_mg_device import DeviceSolve
+
+            d = self._device
+            if d is None or (d.n, d.n_u, d.m) != (self.n, self.n_u, self.restart):
+                self._device = DeviceSolve(self.n, self.n_u, self.restart)
+            self._device.load(self)
+
+    def _on_device(self) -> bool:
+        """Whether the solve keeps its vectors on the device (``vectors``; "auto": off
+        the CPU backend). It needs coarse levels in the store (two or more levels in
+        both hierarchies)."""
+        from ...runtime import on_cpu
+
+        want = self.vectors == "device" or (self.vectors == "auto" and not on_cpu())
+        return want and set(self._coarse_ids) == {"u", "p"}
 
     def _load_coarse(self) -> None:
         """The coarse levels of both hierarchies into the Taichi store (``coarse``
@@ -138,11 +163,13 @@ class MatrixFreeMG(LinearSolver):
         GPU form; "scipy": their V-cycles stay in :meth:`Hierarchy.vcycle`; "auto": scipy
         on the CPU, where the three took the same time on 3D healing days at 1 mm, 10.7-
         15.8 s a day; parallel on a GPU, so the vectors stay on the device there)."""
-        from ...runtime import current_arch
+        from ...runtime import on_cpu
 
         form = self.coarse
         if form == "auto":
-            form = "scipy" if current_arch() in (None, "cpu") else "parallel"
+            form = "scipy" if on_cpu() and self.vectors != "device" else "parallel"
+        if self.vectors == "device" and form == "scipy":
+            form = "parallel"  # the device vectors' V-cycles run in the store
         self._coarse_form = form
         self._coarse_ids = {}
         views = []
@@ -218,6 +245,8 @@ class MatrixFreeMG(LinearSolver):
         x = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64)
         if self._W.shape[0]:
             x = x + (self._W @ (rhs - self._apply(x))) @ self._Y
+        if self._device is not None and self._on_device():
+            return self._solve_device(rhs, x)
         total = 0
         for _ in range(20):
             ru, rp, su, sp_ = self._block_norms(x, rhs)
@@ -247,6 +276,39 @@ class MatrixFreeMG(LinearSolver):
             x = res.x
             total += res.iterations
             if res.iterations == 0 and r0w > target:
+                break
+        raise SolverError(f"mf-mg: no convergence in {total} iterations (relative block "
+                          f"residual {rel:.2e} > {self.rtol:.1e})")
+
+    def _solve_device(self, rhs: np.ndarray, x: np.ndarray):
+        """:meth:`_solve` with the vectors on the device (:mod:`.mf_mg_device`): the
+        same stopping rule and weights; rhs and the start copied in, x out."""
+        d = self._device
+        d.put("x", x)
+        d.put("rhs", rhs)
+        total = 0
+        rel = np.inf
+        for _ in range(20):
+            ru, rp, su, sp_ = d.block_norms(self)
+            if not (np.isfinite(ru) and np.isfinite(rp)):
+                raise SolverError("mf-mg: non-finite residual (check materials and boundary "
+                                  "conditions)")
+            rel = max(ru / su if su > 0 else 0.0, rp / sp_ if sp_ > 0 else 0.0)
+            if ru <= self.rtol * su and rp <= self.rtol * sp_:
+                x = d.get("x")
+                self._remember(x)
+                return x, total
+            if total >= self.maxit:
+                break
+            if not (su > 0 and sp_ > 0):  # the scales of the preconditioned right-hand side
+                d.precondition(self, d.vec["rhs"], d.vec["z"])
+                _, _, su2, sp2 = d.block_norms(self, "z")
+                su, sp_ = (su if su > 0 else su2) or 1.0, (sp_ if sp_ > 0 else sp2) or 1.0
+            r0w = np.hypot(ru / su, rp / sp_)
+            target = 0.1 * self.rtol
+            its = d.gmres(self, 1.0 / su, 1.0 / sp_, target, self.maxit - total)
+            total += its
+            if its == 0 and r0w > target:
                 break
         raise SolverError(f"mf-mg: no convergence in {total} iterations (relative block "
                           f"residual {rel:.2e} > {self.rtol:.1e})")

@@ -299,10 +299,10 @@ class MultigridGMRES(LinearSolver):
 
     # setup -------------------------------------------------------------
     def _setup(self, system):
-        from ...runtime import current_arch
+        from ...runtime import on_cpu
 
         t0 = time.perf_counter()
-        self._fused = self.fused if self.fused is not None else (current_arch() in (None, "cpu"))
+        self._fused = self.fused if self.fused is not None else on_cpu()
         if system.hints is None:
             raise SolverError("mg-gmres: the step system has no grid hints (a structured "
                               "node grid is needed for the prolongations)")
