@@ -9,7 +9,16 @@ others), one day after two warm-up days is counted:
   arguments. On the CPU backend Taichi reads them in place (no copy), on a GPU backend
   each is copied to the device and back around the launch: this is the traffic a GPU day
   would carry, counted here on the CPU (calls and bytes);
-* **explicit copies**: ``Ndarray.from_numpy`` / ``to_numpy`` calls and bytes.
+* **explicit copies**: ``Ndarray.from_numpy`` / ``to_numpy`` calls and bytes (Taichi's
+  own copy kernels behind them are not counted as launches); copies of at most
+  :data:`SCALARS` entries (Gram-Schmidt coefficients, norms) are counted apart, as
+  scalar reads.
+
+``--emulate-device`` takes a GPU backend's code paths on the CPU
+(:func:`tcallus.runtime.init`'s ``emulate_device``): the kernel arrays are Taichi
+ndarrays there and the solvers take their device forms, so the counts are those of a
+GPU day. Without it the CPU backend's paths are counted (numpy arrays read in place,
+bound launches counted as launches).
 
 The goal of issue 23 is a constant number of copies a day (the state in Taichi fields,
 copies only for output, checkpoints and a researcher's Python rule); this bench says how
@@ -19,6 +28,7 @@ Usage::
 
     python bench/transfers.py
     python bench/transfers.py --h 2 --solvers mf-mg
+    python bench/transfers.py --solvers mf-mg --emulate-device   # a GPU day's traffic
 """
 import os
 
@@ -31,6 +41,12 @@ from pathlib import Path  # noqa: E402
 _ROOT = Path(__file__).resolve().parent.parent
 if str(_ROOT) not in sys.path:
     sys.path.insert(0, str(_ROOT))
+
+
+#: Taichi's own kernels behind Ndarray.from_numpy / to_numpy (counted as copies)
+COPY_KERNELS = ("ext_arr_to_ndarray", "ndarray_to_ext_arr")
+#: a copy of at most this many entries counts as a scalar read (not a vector copy)
+SCALARS = 64
 
 
 class TrafficCounter:
@@ -58,7 +74,7 @@ class TrafficCounter:
 
         def counted_call(kernel, *args, **kwargs):
             counter = TrafficCounter._current
-            if counter.on:
+            if counter.on and getattr(kernel.func, "__name__", "") not in COPY_KERNELS:
                 counter.launches += 1
                 for a in list(args) + list(kwargs.values()):
                     if isinstance(a, np.ndarray):
@@ -91,15 +107,18 @@ class TrafficCounter:
             def wrapped(nd, *args, _orig=orig, _kind=kind, **kwargs):
                 counter = TrafficCounter._current
                 if counter.on:
-                    counter.copies[_kind] += 1
-                    counter.copy_bytes[_kind] += int(nd._get_element_size()
-                                                     * np.prod(nd.shape))
+                    size = int(np.prod(nd.shape))
+                    if size <= SCALARS:  # Gram-Schmidt coefficients, norms
+                        counter.scalar_reads += 1
+                    else:
+                        counter.copies[_kind] += 1
+                        counter.copy_bytes[_kind] += int(nd._get_element_size() * size)
                 return _orig(nd, *args, **kwargs)
 
             setattr(_ndarray.Ndarray, name, wrapped)
 
     def reset(self) -> None:
-        self.launches = self.host_args = self.host_bytes = 0
+        self.launches = self.host_args = self.host_bytes = self.scalar_reads = 0
         self.copies = {"to_device": 0, "to_host": 0}
         self.copy_bytes = {"to_device": 0, "to_host": 0}
 
@@ -111,11 +130,18 @@ MODELS = {
 }
 
 
-def count_day(counter: TrafficCounter, keys: dict, warm_days: int = 2) -> dict:
+#: solver variants beyond the registry's names: (solver.name, attributes set on it)
+VARIANTS = {"mf-mg-host": ("mf-mg", {"vectors": "host"})}
+
+
+def count_day(counter: TrafficCounter, keys: dict, warm_days: int = 2,
+              solver_attrs: dict | None = None) -> dict:
     from tcallus.config import Config
     from tcallus.healing.simulation import HealingSimulation
 
     sim = HealingSimulation(Config.default().replace(**keys))
+    for k, v in (solver_attrs or {}).items():
+        setattr(sim.poro.solver, k, v)
     state = sim.initial_state()
     for _ in range(warm_days):
         sim.advance(state)
@@ -129,6 +155,7 @@ def count_day(counter: TrafficCounter, keys: dict, warm_days: int = 2) -> dict:
     sim.poro.solver.close()
     return {"unknowns": n, "launches": counter.launches, "host_args": counter.host_args,
             "host_mb": counter.host_bytes / 2 ** 20, "copies": dict(counter.copies),
+            "scalar_reads": counter.scalar_reads,
             "copy_mb": {k: v / 2 ** 20 for k, v in counter.copy_bytes.items()}}
 
 
@@ -136,7 +163,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--h", type=float, default=2.0, help="the 3D voxel size (mm)")
     ap.add_argument("--solvers", nargs="*", default=[],
-                    help="also count each model with these solvers (e.g. mf-mg)")
+                    help="also count each model with these solvers (e.g. mf-mg; mf-mg-host: "
+                         "mf-mg with its vectors in numpy, the form before the device one)")
     ap.add_argument("--emulate-device", action="store_true",
                     help="take a GPU backend's code paths on the CPU (runtime.init("
                          "emulate_device=True)): the kernel arrays as Taichi ndarrays, no "
@@ -148,23 +176,25 @@ def main(argv=None):
     print("code paths:", "a GPU backend's (emulated on the CPU)" if args.emulate_device
           else "the CPU backend's")
     counter = TrafficCounter()
-    print(f"{'model':24s} {'solver':8s} {'unknowns':>9} {'launches':>8} {'host args':>9} "
+    print(f"{'model':24s} {'solver':10s} {'unknowns':>9} {'launches':>8} {'host args':>9} "
           f"{'host MB':>8} {'kB/unknown':>10} {'to dev':>6} {'to host':>7} "
-          f"{'copy MB':>7}")
+          f"{'copy MB':>7} {'scalars':>7}")
     for name, keys in MODELS.items():
         keys = dict(keys)
         if "model.dimension" in keys:
             keys["model.voxel_size"] = args.h
         for solver in ["default"] + list(args.solvers):
-            k = dict(keys) if solver == "default" else {**keys, "solver.name": solver}
+            sname, attrs = VARIANTS.get(solver, (solver, {}))
+            k = dict(keys) if solver == "default" else {**keys, "solver.name": sname}
             if solver != "default" and k.get("mechanics.kinematics", "large") == "large":
                 continue  # the matrix-free solvers refuse large strain
-            r = count_day(counter, k)
+            r = count_day(counter, k, solver_attrs=attrs)
             cmb = sum(r["copy_mb"].values())
-            print(f"{name:24s} {solver:8s} {r['unknowns']:9d} {r['launches']:8d} "
+            print(f"{name:24s} {solver:10s} {r['unknowns']:9d} {r['launches']:8d} "
                   f"{r['host_args']:9d} {r['host_mb']:8.1f} "
                   f"{r['host_mb'] * 1024 / r['unknowns']:10.1f} "
-                  f"{r['copies']['to_device']:6d} {r['copies']['to_host']:7d} {cmb:7.1f}",
+                  f"{r['copies']['to_device']:6d} {r['copies']['to_host']:7d} {cmb:7.1f} "
+                  f"{r['scalar_reads']:7d}",
                   flush=True)
 
 

@@ -7,6 +7,14 @@ import taichi as ti
 from tcallus import bound_kernel, runtime
 from tcallus.bound_kernel import BoundKernel
 
+
+@pytest.fixture(autouse=True)
+def _cpu_paths():
+    """Binding is the CPU backend's path: under the device emulation kernels launch the
+    ordinary way (test_emulated_device.py checks that)."""
+    if not runtime.on_cpu():
+        pytest.skip("bound launches are the CPU backend's path (a device is emulated)")
+
 F64 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I32 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 

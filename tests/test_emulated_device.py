@@ -120,13 +120,16 @@ def test_default_model_on_the_device_paths(emulated):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("keys, days, rtol", [
-    ({"mechanics.kinematics": "small", "solver.name": "mf-mg"}, 2, 1e-8),
+    # mf-mg: the device form's own GMRES (cgs, two passes) stops elsewhere within the
+    # block tolerance 5e-8; an element's maximum velocity moves by ~1e-6 (issue 23's
+    # bar for mf-mg against direct: 1e-5 on IFS)
+    ({"mechanics.kinematics": "small", "solver.name": "mf-mg"}, 2, 1e-5),
     ({"mechanics.kinematics": "small", "solver.name": "mg-gmres"}, 2, 1e-8),
     ({"mechanics.kinematics": "small", "cells.model": "lineages"}, 2, 1e-9),
     ({"mechanics.kinematics": "small", "cells.model": "proliferation"}, 2, 1e-9),
     ({"model.dimension": 3, "model.voxel_size": 2.0, "mechanics.kinematics": "small"}, 1, 1e-9),
     ({"model.dimension": 3, "model.voxel_size": 2.0, "mechanics.kinematics": "small",
-      "solver.name": "mf-mg"}, 2, 1e-8),
+      "solver.name": "mf-mg"}, 2, 1e-5),
 ], ids=["mf-mg 2D", "mg-gmres", "lineages", "proliferation", "3D direct", "3D mf-mg"])
 def test_models_on_the_device_paths(emulated, keys, days, rtol):
     """Solvers, cell models and the 3D model on the device paths: the CPU paths' days

@@ -128,6 +128,10 @@ def test_double_solve_is_the_python_solve_to_round_off(factor, n_tasks):
 
 
 def test_direct_solver_solves_with_the_compiled_double_substitution(factor):
+    from tcallus import runtime
+
+    if not runtime.on_cpu():  # a GPU backend (or its emulation) solves in Python + BLAS
+        pytest.skip("the compiled substitution is the CPU backend's path")
     system, A, _, _ = factor
     solver = DirectSolver()
     solver.prepare(system.step_system(DT))
