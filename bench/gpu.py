@@ -21,11 +21,22 @@ fewer than ``--solve-below`` unknowns are also solved to ``jacobi-cg``'s toleran
 system where one fits). A case whose predicted time exceeds the remaining budget is
 skipped with a note.
 
+Then the solver of the healing runs, ``mf-mg``, on healing days (``--mfmg-cases``, default
+``2d-L1 2d-L2 3d-1.5 3d-1``: the paper's model in small strain at refinement level 1-2, and
+the 3D callus at 1.5 and 1 mm; ``3d-0.5`` is the 322k-unknown case of issue 24): day 0
+(the set-up, compiles included) and day 1 (a healing day) are timed through
+:meth:`HealingSimulation.advance`, with the day's GMRES iterations, whether the solve kept
+its vectors on the device (``mf_mg.vectors = "auto"``: on a GPU backend) and the device
+bytes per unknown of the solve (its vectors and multigrid store). A case is skipped once
+less than ``--mfmg-min-left`` seconds of the worker's budget are left.
+
 It asserts nothing. Usage (a GPU machine)::
 
     python bench/gpu.py                       # cuda (if present) and cpu, all cases
     python bench/gpu.py --archs cpu --cases 2d-L2 3d-8 --iterations 50   # a quick check
     python bench/gpu.py --json out/gpu.json
+    TCALLUS_EMULATE_DEVICE=1 python bench/gpu.py --archs cpu --cases 3d-8 \
+        --mfmg-cases 2d-L0 3d-2       # the device paths rehearsed on a CPU
 """
 import os
 
@@ -45,6 +56,7 @@ if str(_ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 CASES = ("2d-L2", "2d-L3", "2d-L4", "3d-8", "3d-16", "3d-32")
+MFMG_CASES = ("2d-L0", "2d-L1", "2d-L2", "2d-L3", "3d-2", "3d-1.5", "3d-1", "3d-0.5")
 PRECISIONS = {"f64": "double", "f32": "single"}
 
 
@@ -133,6 +145,39 @@ def run_case(case: str, precision: str, iterations: int, solve_below: int) -> di
     return row
 
 
+def mfmg_case(case: str) -> dict:
+    """Day 0 and day 1 of the paper's model (small strain) with ``mf-mg`` on ``case``."""
+    from tcallus.config import Config
+    from tcallus.healing.simulation import HealingSimulation
+
+    keys = {"mechanics.kinematics": "small", "solver.name": "mf-mg"}
+    if case.startswith("2d-L"):
+        keys["model.level"] = int(case[4:])
+    else:
+        keys.update({"model.dimension": 3, "model.voxel_size": float(case[3:])})
+    t0 = time.perf_counter()
+    sim = HealingSimulation(Config.default().replace(keys))
+    state = sim.initial_state()
+    build_s = time.perf_counter() - t0
+    solver = sim.poro.solver
+    days = []
+    for _ in range(2):
+        its0 = solver.stats.get("iterations", 0)
+        t0 = time.perf_counter()
+        sim.advance(state)
+        days.append((time.perf_counter() - t0, solver.stats.get("iterations", 0) - its0))
+    n = int(sim.poro.n_unknowns)
+    dev = getattr(solver, "_device", None)
+    on_device = dev is not None and solver._on_device()
+    store = getattr(solver, "_store", None)
+    nbytes = (dev.nbytes if on_device else 0) + (store.nbytes if store is not None else 0)
+    solver.close()
+    return {"case": f"mf-mg {case}", "precision": "f64", "unknowns": n, "build_s": build_s,
+            "day0_s": days[0][0], "day1_s": days[1][0], "day1_iterations": days[1][1],
+            "vectors": "device" if on_device else "host",
+            "bytes_per_unknown": nbytes / n}
+
+
 def worker(args) -> None:
     from tcallus import runtime
 
@@ -153,11 +198,28 @@ def worker(args) -> None:
                 row = {"case": case, "precision": prec, "status": f"failed: {exc}"}
             row["arch"] = actual
             print(json.dumps(row), flush=True)
+    for case in args.mfmg_cases:
+        left = deadline - time.perf_counter()
+        if left < args.mfmg_min_left:
+            print(json.dumps({"arch": actual, "case": f"mf-mg {case}", "precision": "f64",
+                              "status": "skipped (budget)"}), flush=True)
+            continue
+        try:
+            row = mfmg_case(case)
+            row["status"] = "ok"
+        except Exception as exc:  # noqa: BLE001 - reported as a row
+            row = {"case": f"mf-mg {case}", "precision": "f64", "status": f"failed: {exc}"}
+        row["arch"] = actual
+        print(json.dumps(row), flush=True)
 
 
 def fmt(r: dict) -> str:
     if r.get("status") != "ok":
         return f"{r.get('arch', '?'):6s} {r['case']:7s} {r['precision']:4s} {r['status']}"
+    if r["case"].startswith("mf-mg"):
+        return (f"{r['arch']:6s} {r['case']:14s} {r['unknowns']:>9,d} {r['vectors']:>7s} "
+                f"{r['day0_s']:8.2f} {r['day1_s']:8.2f} {r['day1_iterations']:>6d} "
+                f"{r['bytes_per_unknown']:7.0f}")
     solve = (f"{r['solve_iterations']:>7d} {r['s_per_solve']:9.3f}"
              if r["solve_iterations"] is not None else f"{'-':>7s} {'-':>9s}")
     diff = f"{r['diff_to_direct']:.1e}" if r["diff_to_direct"] is not None else "-"
@@ -175,6 +237,10 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--solve-below", type=int, default=120_000,
                     help="solve the cases with fewer unknowns to the tolerance")
+    ap.add_argument("--mfmg-cases", nargs="*", default=["2d-L1", "2d-L2", "3d-1.5", "3d-1"],
+                    choices=MFMG_CASES, help="healing days with mf-mg (none: skip the part)")
+    ap.add_argument("--mfmg-min-left", type=float, default=30.0,
+                    help="start an mf-mg case only with this many seconds of budget left")
     ap.add_argument("--budget", type=float, default=280.0, help="seconds in all")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -194,7 +260,8 @@ def main(argv=None):
         share = left / (len(archs) - i)
         cmd = [sys.executable, __file__, "--worker", "--arch", arch, "--iterations",
                str(args.iterations), "--solve-below", str(args.solve_below), "--budget",
-               str(max(share - 10, 5)), "--cases", *args.cases, "--precisions", *args.precisions]
+               str(max(share - 10, 5)), "--cases", *args.cases, "--precisions", *args.precisions,
+               "--mfmg-min-left", str(args.mfmg_min_left), "--mfmg-cases", *args.mfmg_cases]
         try:
             p = subprocess.run(cmd, capture_output=True, text=True, timeout=max(share, 10))
             out = p.stdout
@@ -209,6 +276,9 @@ def main(argv=None):
                 r["requested_arch"] = arch
                 rows.append(r)
                 print(fmt(r), flush=True)
+    if any(r.get("case", "").startswith("mf-mg") for r in rows):
+        print("# mf-mg rows: arch, case, unknowns, vectors (device / host), day 0 s, day 1 s, "
+              "day 1 GMRES iterations, device B/unknown of the solve")
     print(f"# {time.perf_counter() - t_start:.0f} s in all")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
