@@ -120,7 +120,7 @@ def test_default_model_on_the_device_paths(emulated):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("keys, days, rtol", [
-    # mf-mg: the device form's own GMRES (cgs, two passes) stops elsewhere within the
+    # mf-mg: the device form's own GMRES (classical Gram-Schmidt) stops elsewhere within the
     # block tolerance 5e-8; an element's maximum velocity moves by ~1e-6 (issue 23's
     # bar for mf-mg against direct: 1e-5 on IFS)
     ({"mechanics.kinematics": "small", "solver.name": "mf-mg"}, 2, 1e-5),

@@ -67,6 +67,13 @@ def weighted_residual(b: ARR, Ax: ARR, dst: ARR, doff: ti.i32, n_u: ti.i32, n: t
 
 
 @ti.kernel
+def difference(a: ARR, b: ARR, dst: ARR, lo: ti.i32, count: ti.i32):
+    """dst[lo + t] = a[lo + t] - b[lo + t], t < count."""
+    for t in range(count):
+        dst[lo + t] = a[lo + t] - b[lo + t]
+
+
+@ti.kernel
 def dot(a: ARR, aoff: ti.i32, b: ARR, boff: ti.i32, count: ti.i32, part: ARR) -> ti.f64:
     """sum a[aoff + i] b[boff + i], i < count (chunked: ``part`` >= chunks(count))."""
     nc = (count + CHUNK - 1) // CHUNK

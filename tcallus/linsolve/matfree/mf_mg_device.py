@@ -5,9 +5,9 @@ coarse levels in the multigrid store) in Taichi ndarrays, launched kernel by ker
 The algorithm is that of :class:`~tcallus.linsolve.matfree.mf_mg.MatrixFreeMG` (the
 block upper triangular preconditioner, one V-cycle per block, GMRES right-preconditioned
 in the block-weighted inner product, restarted), with classical Gram-Schmidt and a
-second pass (``orthogonalisation="cgs", passes=2`` of
-:func:`tcallus.linsolve.krylov.gmres`: two reductions a step instead of one per basis
-vector). What crosses between host and device in a solve: the right-hand side and the
+second pass where the first cancelled most of the norm (``orthogonalisation="cgs",
+passes=0`` of :func:`tcallus.linsolve.krylov.gmres`: one or two reductions a step instead
+of one per basis vector). What crosses between host and device in a solve: the right-hand side and the
 start in, the solution out, and per GMRES step the (k + 1) Gram-Schmidt coefficients
 and a few norms (scalars; the small Hessenberg problem is solved on the host). So the
 traffic of a day is a constant number of vectors per ramp step, not a copy per kernel
@@ -148,8 +148,7 @@ class DeviceSolve:
         R, P = self.transfers[block]
         self._smooth(mg, block, h, x, b, h.pre, True)
         self._block_product(mg, block, x, v["t2"])
-        dv.scaled_copy(b, lo, v["res"], lo, cnt, 1.0)
-        dv.axpy(v["res"], lo, -1.0, v["t2"], lo, cnt)
+        dv.difference(b, v["t2"], v["res"], lo, cnt)
         R.apply(v["res"], lo, store.W, mgk.BR * store.nv + off, False)
         store.vcycle_levels(l0, l1, (h.pre, h.post), False)
         P.apply(store.W, mgk.XR * store.nv + off, x, lo, True)
@@ -164,8 +163,7 @@ class DeviceSolve:
         dv.scaled_copy(v["yp"], n_u, z, n_u, n_p, -1.0)  # z_p = y_p
         mg.products += 1
         mg._op.apply_device(z, v["t"], "coupling")     # t_u = -Q y_p
-        dv.scaled_copy(r, 0, v["b"], 0, n_u, 1.0)
-        dv.axpy(v["b"], 0, -1.0, v["t"], 0, n_u)       # r_u + Q y_p
+        dv.difference(r, v["t"], v["b"], 0, n_u)       # r_u + Q y_p
         self._vcycle(mg, "u", z, v["b"])
         dv.fill(z, self.n, 1, 0.0)
 
@@ -193,7 +191,7 @@ class DeviceSolve:
     def gmres(self, mg, wu: float, wp: float, atol: float, max_iterations: int) -> int:
         """Restarted GMRES on A x = b (device vectors "x", "rhs"; x updated) in the inner
         product weighted by (wu, wp) per block, to |W (b - A x)| <= atol; returns the
-        iterations (:func:`tcallus.linsolve.krylov.gmres`, cgs with two passes)."""
+        iterations (:func:`tcallus.linsolve.krylov.gmres`, cgs, a conditional second pass)."""
         v = self.vec
         n, n_u, N, m = self.n, self.n_u, self.N, self.m
         V, part, hbuf = self.V, self.part, self.h
@@ -215,16 +213,21 @@ class DeviceSolve:
             k_done = 0
             for k in range(mm):
                 dv.block_scale(V, k * N, v["s"], 0, n_u, n, 1.0 / wu, 1.0 / wp)
-                dv.fill(v["s"], n, 1, 0.0)
                 self.precondition(mg, v["s"], v["z"])
                 self._apply(mg, v["z"], v["t"])
                 dv.block_scale(v["t"], 0, V, (k + 1) * N, n_u, n, wu, wp)
-                for _ in range(2):  # classical Gram-Schmidt, two passes
-                    dv.multi_dot(V, N, k + 1, V, (k + 1) * N, n, part, hbuf)
+                wb = (k + 1) * N
+                before = dv.dot(V, wb, V, wb, n, part)
+                for p_ in range(2):  # classical Gram-Schmidt; a second pass only when the
+                    # first cancelled more than 1 - 1/sqrt(2) of the norm (Daniel et al.)
+                    dv.multi_dot(V, N, k + 1, V, wb, n, part, hbuf)
                     hk = hbuf.to_numpy()[:k + 1]
-                    dv.subtract_rows(V, N, k + 1, hbuf, V, (k + 1) * N, n)
+                    dv.subtract_rows(V, N, k + 1, hbuf, V, wb, n)
                     Hh[:k + 1, k] += hk
-                hn = float(np.sqrt(max(dv.dot(V, (k + 1) * N, V, (k + 1) * N, n, part), 0.0)))
+                    nrm2 = dv.dot(V, wb, V, wb, n, part)
+                    if p_ == 0 and not nrm2 < 0.5 * before:
+                        break
+                hn = float(np.sqrt(max(nrm2, 0.0)))
                 for i in range(k):  # previous rotations on the new column
                     t = cs[i] * Hh[i, k] + sn[i] * Hh[i + 1, k]
                     Hh[i + 1, k] = -sn[i] * Hh[i, k] + cs[i] * Hh[i + 1, k]
