@@ -268,7 +268,7 @@ def test_mf_mg_device_vectors_precondition_as_the_host_form(callus):
     (coarse levels in the same store) to round-off."""
     *_, system, _, _ = callus
     st = system.step_system(DT)
-    host = make_solver("mf-mg", coarse="parallel", coarse_size=40)
+    host = make_solver("mf-mg", coarse="parallel", coarse_size=40, vectors="host")
     dev = make_solver("mf-mg", coarse="parallel", coarse_size=40, vectors="device")
     for s in (host, dev):
         s.prepare(st)
@@ -292,7 +292,8 @@ def test_mf_mg_device_vectors_over_a_ramp_match_the_host_form(callus):
     """A ramp solved with the vectors on the device: the host form's states within the
     solver tolerance, about as many iterations; a constant number of vector copies a
     solve (the right-hand side and start in, the solution out, the projection's products)."""
-    rh = _ramp(callus, make_solver("mf-mg", rtol=1e-10, coarse="parallel", coarse_size=40), 4)
+    rh = _ramp(callus, make_solver("mf-mg", rtol=1e-10, coarse="parallel", coarse_size=40,
+                                   vectors="host"), 4)
     solver = make_solver("mf-mg", rtol=1e-10, coarse="parallel", coarse_size=40,
                          vectors="device")
     rd = _ramp(callus, solver, 4)
