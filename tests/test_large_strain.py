@@ -183,8 +183,8 @@ def test_axial_reaction_equals_applied_force_and_fluid_volume_balance():
     for t, F, xs in zip(times, forces, states):
         fo.begin_step(x_old, t - t_old, F)
         fo.residual(xs)
-        mj = fo._f["mj"].copy()
-        md = fo._f["md"].copy()
+        mj = fo.element_array("mj").copy()
+        md = fo.element_array("md").copy()
         act = g.active.ravel()
         en = g.element_nodes()
         # the stabilisation term L (p - p_n) is a flux too: its rows at the drained nodes
@@ -199,7 +199,7 @@ def test_axial_reaction_equals_applied_force_and_fluid_volume_balance():
         x_old, t_old = xs, t
     fo.begin_step(np.zeros(fo.n), 1.0, 0.0)
     fo.residual(x)
-    dV = fo._f["mj"].copy().sum()  # int (J - 1) dV0 (x_n = 0)
+    dV = fo.element_array("mj").copy().sum()  # int (J - 1) dV0 (x_n = 0)
     assert dV < 0
     assert abs(dV + expelled) <= 1e-8 * abs(dV)
 

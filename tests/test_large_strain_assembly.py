@@ -60,10 +60,10 @@ def _form(case, solid):
 
 def _bincount(fo):
     """K, Q, C, G of the last tangent's element arrays by _Scatter.build (bincount)."""
-    s, f = fo.system, fo._f
-    H = s._sP.build(f["He"])
-    return {"K": s._sK.build(fo.element_stiffness()), "Q": s._sQ.build(f["Qe"]),
-            "G": s._sQ.build(f["Ge"]),
+    s, f = fo.system, fo.element_array
+    H = s._sP.build(f("He"))
+    return {"K": s._sK.build(fo.element_stiffness()), "Q": s._sQ.build(f("Qe")),
+            "G": s._sQ.build(f("Ge")),
             "C": sp.csr_matrix((H.data + s.L.data, H.indices, H.indptr), shape=H.shape)}
 
 
@@ -87,11 +87,11 @@ def test_gather_is_the_bincount_bit_for_bit(case, solid, request):
     else:  # the callus: every slot by the gather kernel
         assert all(p.long_slots.size == 0 for p in fo._gather_plans().values())
     res = fo.residual(x)
-    f, n_u = fo._f, fo.n_u
+    f, n_u = fo.element_array, fo.n_u
     gu, gp = element_dofs(fo.system)
     n_p = fo.n - n_u
-    fs, fp = assemble_vector(gu, f["fs"], n_u), assemble_vector(gu, f["fp"], n_u)
-    mj, md = assemble_vector(gp, f["mj"], n_p), assemble_vector(gp, f["md"], n_p)
+    fs, fp = assemble_vector(gu, f("fs"), n_u), assemble_vector(gu, f("fp"), n_u)
+    mj, md = assemble_vector(gp, f("mj"), n_p), assemble_vector(gp, f("md"), n_p)
     L = fo.system.L
     Lp, Lpn = L @ x[n_u:], L @ fo._x_n[n_u:]
     fext = FORCE * fo.unit_load

@@ -176,9 +176,14 @@ class GatherPlan:
         """Redo the long slots of ``out`` (+ ``add`` there) from the flattened
         element array ``values``."""
         if self.long_slots.size:
-            v = np.bincount(self.long_ids, weights=values[self.long_src],
-                            minlength=self.long_slots.size)
-            out[self.long_slots] = v if add is None else v + add[self.long_slots]
+            self.fix_long_taken(values[self.long_src], out, add)
+
+    def fix_long_taken(self, taken: np.ndarray, out: np.ndarray,
+                       add: np.ndarray | None = None) -> None:
+        """:meth:`fix_long` from the long slots' contributions ``values[long_src]``
+        alone (taken on a device)."""
+        v = np.bincount(self.long_ids, weights=taken, minlength=self.long_slots.size)
+        out[self.long_slots] = v if add is None else v + add[self.long_slots]
 
 
 #: the drained moduli that :meth:`PoroSystem.schur_mass` can divide by (MPa)

@@ -48,3 +48,11 @@ def gather_tangent(Ke: F64_1D, Qe: F64_1D, He: F64_1D, Ge: F64_1D,
         out_g[s] = _sum(Ge, src_q, ptr_q, s)
     for s in range(out_c.shape[0]):
         out_c[s] = _sum(He, src_p, ptr_p, s) + l_data[s]
+
+
+@ti.kernel
+def take(values: F64_1D, idx: I32_1D, out: F64_1D):
+    """out[k] = values[idx[k]] (the few contributions of the long slots, read from an
+    element array on a device)."""
+    for k in range(out.shape[0]):
+        out[k] = values[idx[k]]

@@ -16,7 +16,9 @@ and the variation of F by the shape function of node a in direction c is
 the row B[g, 2a + c] (c = r: (dN/dR, dN/dZ, 0, 0, N/R), c = z: (0, 0, dN/dR,
 dN/dZ, 0)).
 
-Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ), when
+Per element e the kernel writes (units mm-N-MPa-s, dV0 = 2 pi R dR dZ; the element
+arrays are flat, row-major: fs[e, a] is fs[8 e + a], Qe[e, a, b] is Qe[4 (8 e + a) + b],
+so that the gathers read them as they are, on the host or on a device), when
 ``want_tangent`` is 0::
 
     fs[e, 8]     int B^T P_s dV0,  P_s = F S(E)                     (N)
@@ -55,8 +57,6 @@ import taichi as ti
 from .elements import _sx, _sy  # reference-node coordinates of the Q1 element: one definition
 
 F64_1D = ti.types.ndarray(dtype=ti.f64, ndim=1)
-F64_2D = ti.types.ndarray(dtype=ti.f64, ndim=2)
-F64_3D = ti.types.ndarray(dtype=ti.f64, ndim=3)
 I32_1D = ti.types.ndarray(dtype=ti.i32, ndim=1)
 TWO_PI = 2.0 * math.pi
 
@@ -133,8 +133,8 @@ def element_residual_tangent(
     lam_e: F64_1D, mu_e: F64_1D, perm: F64_1D, law: ti.template(), dt: ti.f64,
     ur: F64_1D, uz: F64_1D, p: F64_1D, ur_n: F64_1D, uz_n: F64_1D,
     want_tangent: ti.template(),
-    fs: F64_2D, fp: F64_2D, mj: F64_2D, md: F64_2D, jmin: F64_1D,
-    Ke: F64_2D, Qe: F64_3D, He: F64_3D, Ge: F64_3D,
+    fs: F64_1D, fp: F64_1D, mj: F64_1D, md: F64_1D, jmin: F64_1D,
+    Ke: F64_1D, Qe: F64_1D, He: F64_1D, Ge: F64_1D,
 ):
     nz = z_nodes.shape[0] - 1
     ne = (r_nodes.shape[0] - 1) * nz
@@ -350,19 +350,19 @@ def element_residual_tangent(
                                 + dZ[a] * (K0[1, 0] * dR[b] + K0[1, 1] * dZ[b]))
             if ti.static(want_tangent == 0):
                 for a in range(8):
-                    fs[e, a] = fsl[a]
-                    fp[e, a] = fpl[a]
+                    fs[e * 8 + a] = fsl[a]
+                    fp[e * 8 + a] = fpl[a]
                 for a in range(4):
-                    mj[e, a] = mjl[a]
-                    md[e, a] = mdl[a]
+                    mj[e * 4 + a] = mjl[a]
+                    md[e * 4 + a] = mdl[a]
             else:
                 for a in range(8):
                     for b in range(a + 1):
-                        Ke[e, a * (a + 1) // 2 + b] = Kl[a, b]
+                        Ke[e * KE_PACKED_SIZE + a * (a + 1) // 2 + b] = Kl[a, b]
                     for b in range(4):
-                        Qe[e, a, b] = Ql[a, b]
-                        Ge[e, a, b] = Gl[a, b]
+                        Qe[(e * 8 + a) * 4 + b] = Ql[a, b]
+                        Ge[(e * 8 + a) * 4 + b] = Gl[a, b]
                 for a in range(4):
                     for b in range(4):
-                        He[e, a, b] = Hl[a, b]
+                        He[(e * 4 + a) * 4 + b] = Hl[a, b]
         jmin[e] = jlow

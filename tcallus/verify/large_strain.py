@@ -62,7 +62,7 @@ def nodal_internal_forces(model: PoroelasticModel, x: np.ndarray) -> np.ndarray:
     if getattr(fo, "linear", False):
         raise ValueError("nodal_internal_forces: large-strain formulation required")
     fo.residual(x)
-    fe = fo._f["fs"].copy() + fo._f["fp"].copy()
+    fe = fo.element_array("fs").copy() + fo.element_array("fp").copy()
     act = g.active.ravel()
     for c in range(2):
         np.add.at(out[:, c], en[act].ravel(), fe[act][:, c::2].ravel())

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ...bound_kernel import BoundLaunches
+from ...kernel_arrays import fill, host, kernel_array
 from ...linsolve.base import SolverError, StepSystem
 from .. import gather_kernels as gk
 from .. import large_strain_kernels as lsk
@@ -31,6 +32,10 @@ from .stimuli import centroid_kinematics, large_strain_stimuli
 STIMULUS_STRAINS = ("green-lagrange", "logarithmic")
 _LAWS = {"svk": lsk.LAW_SVK, "neo-hookean": lsk.LAW_NEO_HOOKEAN}
 _VERSIONS = itertools.count(1)
+#: the element arrays of the kernel, per element (flat kernel arrays of ne x this, row-major)
+ELEMENT_ARRAYS = {"fs": (8,), "fp": (8,), "mj": (4,), "md": (4,), "jmin": (),
+                  "Ke": (lsk.KE_PACKED_SIZE,), "Qe": (8, 4), "He": (4, 4), "Ge": (8, 4),
+                  "lam": (), "mu": (), "perm": ()}
 
 
 class NonPositiveJacobian(SolverError):
@@ -111,19 +116,20 @@ class LargeStrain(Formulation):
             else int(refactor_iterations)
         g = system.grid
         ne, nn = g.n_elements, g.n_nodes
-        # numpy arrays as the kernel's ndarray arguments (Taichi passes host arrays
-        # by pointer on the CPU: no to_numpy copies, 14 ms a tangent at level 1)
-        # (Ke: the packed lower triangles of the element stiffness)
-        self._f = {name: np.zeros(shape) for name, shape in (
-            ("fs", (ne, 8)), ("fp", (ne, 8)), ("mj", (ne, 4)), ("md", (ne, 4)), ("jmin", ne),
-            ("Ke", (ne, lsk.KE_PACKED_SIZE)), ("Qe", (ne, 8, 4)), ("He", (ne, 4, 4)), ("Ge", (ne, 8, 4)),
-            ("lam", ne), ("mu", ne), ("perm", ne))}
-        self._nodal = [np.zeros(nn) for _ in range(5)]
+        # the kernel's element arrays, flat (kernel_arrays: numpy on the CPU, which Taichi
+        # passes by pointer, no copies: 14 ms a tangent at level 1; device ndarrays on a
+        # GPU, read there by the gathers) (Ke: the packed lower triangles of the element
+        # stiffness)
+        self._f = {name: kernel_array(ne * int(np.prod(shape, dtype=int)))
+                   for name, shape in ELEMENT_ARRAYS.items()}
+        self._nodal = [kernel_array(nn) for _ in range(5)]
+        self._on_host = isinstance(self._nodal[0], np.ndarray)
         gu, gp = system.dofs.element_dofs(g)
         act = g.active.ravel()
         self._gu = np.where(act[:, None], gu, -1)
         self._gp = np.where(act[:, None], gp, -1)
         self._mat_version = None
+        self._Ldata = None  # L's values as a kernel argument (on a device: copied once)
         self._plans = None  # gather plans (made at the first gather)
         self._nodal_n = False  # the nodal x_n of the step filled
         self._xe = np.zeros(system.n + 1)  # x with a trailing 0 (prescribed dofs: index -1)
@@ -170,10 +176,11 @@ class LargeStrain(Formulation):
             raise ValueError("mechanics.kinematics = 'large' models incompressible constituents "
                              "(Biot alpha = 1, storage 0); the Biot options do not carry over")
         lam, mu = m.lame()
-        self._f["lam"][:] = np.where(act, lam, 0.0)
-        self._f["mu"][:] = np.where(act, mu, 0.0)
-        self._f["perm"][:] = np.where(act, m.perm, 0.0)
+        fill(self._f["lam"], np.where(act, lam, 0.0))
+        fill(self._f["mu"], np.where(act, mu, 0.0))
+        fill(self._f["perm"], np.where(act, m.perm, 0.0))
         self._mat_version = s.version
+        self._Ldata = None  # L's values as a kernel argument (on a device: copied once)
 
     # the step --------------------------------------------------------------
     def begin_step(self, x_n, dt, force):
@@ -223,19 +230,31 @@ class LargeStrain(Formulation):
             self.predictor.remember(self._step_key(), x)
 
     def _to_nodes(self, x: np.ndarray, outs) -> None:
-        """The nodal (ur, uz, p) of ``x`` into ``outs`` (DofMap.scatter, in place)."""
+        """The nodal (ur, uz, p) of ``x`` into ``outs`` (DofMap.scatter; in place on the
+        host, copied to a device; None: not wanted)."""
         xe = self._xe
         xe[:-1] = x
         d = self.system.dofs
         for idx, out in zip((d.ur, d.uz, d.p), outs):
-            np.take(xe, idx, out=out)
+            if out is None:
+                continue
+            if isinstance(out, np.ndarray):
+                np.take(xe, idx, out=out)
+            else:
+                fill(out, np.take(xe, idx))
+
+    def element_array(self, name: str) -> np.ndarray:
+        """The kernel's element array ``name`` (:data:`ELEMENT_ARRAYS`) as (ne, ...) on the
+        host: a view of it on the CPU, a copy from a device."""
+        shape = (self.system.grid.n_elements, *ELEMENT_ARRAYS[name])
+        return host(self._f[name]).reshape(shape)
 
     def _kernel(self, x: np.ndarray, want_tangent: bool) -> None:
         g = self.system.grid
         f = self._f
         s = self.system
         if not self._nodal_n:
-            self._to_nodes(self._x_n, (self._nodal[3], self._nodal[4], np.empty(g.n_nodes)))
+            self._to_nodes(self._x_n, (self._nodal[3], self._nodal[4], None))
             self._nodal_n = True
         self._to_nodes(x, self._nodal[:3])
         self._launches.launch(
@@ -243,7 +262,7 @@ class LargeStrain(Formulation):
             f["lam"], f["mu"], f["perm"], _LAWS[self.solid], self._dt, *self._nodal,
             int(want_tangent), f["fs"], f["fp"], f["mj"], f["md"], f["jmin"], f["Ke"],
             f["Qe"], f["He"], f["Ge"])
-        jmin = f["jmin"]
+        jmin = host(f["jmin"])
         act = g.active.ravel()
         bad = act & ~(jmin > 0)
         if bad.any():
@@ -288,7 +307,7 @@ class LargeStrain(Formulation):
     def element_stiffness(self) -> np.ndarray:
         """(ne, 8, 8): the element stiffness blocks of the last tangent (unpacked from
         their lower triangles)."""
-        return self._f["Ke"][:, lsk.KE_PACKED]
+        return self.element_array("Ke")[:, lsk.KE_PACKED]
 
     def _gather_residual(self):
         """(fs, fp, mj, md) on the dofs: the bincount of the element vectors bit for
@@ -296,14 +315,60 @@ class LargeStrain(Formulation):
         pl = self._gather_plans()
         f = self._f
         n_p = self.system.dofs.n_p
-        out = (np.empty(self.n_u), np.empty(self.n_u), np.empty(n_p), np.empty(n_p))
-        vals = [f[k].reshape(-1) for k in ("fs", "fp", "mj", "md")]
+        out = self._gather_out(("fs", self.n_u), ("fp", self.n_u), ("mj", n_p), ("md", n_p))
+        vals = [f[k] for k in ("fs", "fp", "mj", "md")]
         pu, pp = pl["u"], pl["p"]
-        self._launches.launch("residual", gk.gather_residual, *vals, pu.src, pu.ptr, pp.src,
-                              pp.ptr, *out)
+        self._launches.launch("residual", gk.gather_residual, *vals, *self._plan_args(pu),
+                              *self._plan_args(pp), *out)
+        out = self._host_out(out)
         for plan, v, o in zip((pu, pu, pp, pp), vals, out):
-            plan.fix_long(v, o)
+            self._fix_long(plan, v, o)
         return out
+
+    # the gathers on the host (CPU: numpy arguments) or on a device (kernel arrays) ---
+    def _plan_args(self, plan: GatherPlan):
+        """(src, ptr) of ``plan`` as kernel arguments: the plan's numpy arrays on the host,
+        device copies made once elsewhere."""
+        if self._on_host:
+            return plan.src, plan.ptr
+        dev = self.__dict__.setdefault("_plan_dev", {})
+        got = dev.get(id(plan))
+        if got is None:
+            got = dev[id(plan)] = (kernel_array(plan.src.shape, np.int32),
+                                   kernel_array(plan.ptr.shape, np.int32))
+            fill(got[0], plan.src)
+            fill(got[1], plan.ptr)
+        return got
+
+    def _gather_out(self, *named):
+        """The gathers' output arrays: fresh numpy arrays on the host (a kept
+        factorisation's step system keeps its own), device arrays kept per name."""
+        if self._on_host:
+            return tuple(np.empty(size) for _, size in named)
+        dev = self.__dict__.setdefault("_out_dev", {})
+        for name, size in named:
+            if name not in dev:
+                dev[name] = kernel_array(size)
+        return tuple(dev[name] for name, _ in named)
+
+    def _host_out(self, out):
+        """The gathers' outputs as fresh host arrays (a copy each from a device)."""
+        return out if self._on_host else tuple(host(o) for o in out)
+
+    def _fix_long(self, plan: GatherPlan, values, out, add=None) -> None:
+        """:meth:`GatherPlan.fix_long`; from a device array, only the long slots'
+        contributions are copied to the host."""
+        if self._on_host:
+            plan.fix_long(values, out, add)
+        elif plan.long_slots.size:
+            idx = self.__dict__.setdefault("_long_dev", {})
+            got = idx.get(id(plan))
+            if got is None:
+                got = idx[id(plan)] = (kernel_array(plan.long_src.shape, np.int32),
+                                       kernel_array(plan.long_src.shape))
+                fill(got[0], plan.long_src.astype(np.int32))
+            gk.take(values, got[0], got[1])
+            plan.fix_long_taken(host(got[1]), out, add)
 
     def _gather_tangent(self):
         """(K, Q, C = H + L, G) on the fixed patterns: the bincount of the element
@@ -313,17 +378,25 @@ class LargeStrain(Formulation):
         pl = self._gather_plans()
         f = self._f
         sK, sQ, sP = s._sK, s._sQ, s._sP
-        dk, dq, dc, dg = (np.empty(sK.nnz), np.empty(sQ.nnz), np.empty(sP.nnz),
-                          np.empty(sQ.nnz))
+        out = self._gather_out(("K", sK.nnz), ("Q", sQ.nnz), ("C", sP.nnz), ("G", sQ.nnz))
         L = s.L
-        vk, vq, vh, vg = (f[k].reshape(-1) for k in ("Ke", "Qe", "He", "Ge"))
+        if self._on_host:
+            l_data = L.data
+        else:  # L's values on the device, once per set of materials
+            if self._Ldata is None:
+                self._Ldata = kernel_array(L.data.shape)
+                fill(self._Ldata, L.data)
+            l_data = self._Ldata
+        vk, vq, vh, vg = (f[k] for k in ("Ke", "Qe", "He", "Ge"))
         pk, pq, pp = pl["K"], pl["Q"], pl["P"]
-        self._launches.launch("tangent", gk.gather_tangent, vk, vq, vh, vg, pk.src, pk.ptr,
-                              pq.src, pq.ptr, pp.src, pp.ptr, L.data, dk, dq, dc, dg)
-        pk.fix_long(vk, dk)
-        pq.fix_long(vq, dq)
-        pq.fix_long(vg, dg)
-        pp.fix_long(vh, dc, add=L.data)
+        self._launches.launch("tangent", gk.gather_tangent, vk, vq, vh, vg,
+                              *self._plan_args(pk), *self._plan_args(pq),
+                              *self._plan_args(pp), l_data, *out)
+        dk, dq, dc, dg = self._host_out(out)
+        self._fix_long(pk, vk, dk)
+        self._fix_long(pq, vq, dq)
+        self._fix_long(pq, vg, dg)
+        self._fix_long(pp, vh, dc, add=L.data)
         csr = lambda d, sc: sp.csr_matrix((d, sc.indices, sc.indptr), shape=sc.shape)  # noqa: E731
         K = csr(dk, sK)
         add_platen_spring(K, s.dofs.load_dof, s.bc.platen_stiffness)
