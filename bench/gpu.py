@@ -21,8 +21,9 @@ fewer than ``--solve-below`` unknowns are also solved to ``jacobi-cg``'s toleran
 system where one fits). A case whose predicted time exceeds the remaining budget is
 skipped with a note.
 
-Then the solver of the healing runs, ``mf-mg``, on healing days (``--mfmg-cases``, default
-``2d-L1 2d-L2 3d-1.5 3d-1``: the paper's model in small strain at refinement level 1-2, and
+Then healing days (``--mfmg-cases``): ``default``, the main job as ``tcallus run`` runs it
+(2D, large strain, the direct solver, whose factorisation stays on the host), and the
+solver of the healing runs on a GPU, ``mf-mg``, on ``2d-L1 2d-L2 3d-1.5 3d-1`` by default: the paper's model in small strain at refinement level 1-2, and
 the 3D callus at 1.5 and 1 mm; ``3d-0.5`` is the 322k-unknown case of issue 24): day 0
 (the set-up, compiles included) and day 1 (a healing day) are timed through
 :meth:`HealingSimulation.advance`, with the day's GMRES iterations, whether the solve kept
@@ -56,7 +57,8 @@ if str(_ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 CASES = ("2d-L2", "2d-L3", "2d-L4", "3d-8", "3d-16", "3d-32")
-MFMG_CASES = ("2d-L0", "2d-L1", "2d-L2", "2d-L3", "3d-2", "3d-1.5", "3d-1", "3d-0.5")
+MFMG_CASES = ("2d-L0", "2d-L1", "2d-L2", "2d-L3", "3d-2", "3d-1.5", "3d-1", "3d-0.5",
+              "default")
 PRECISIONS = {"f64": "double", "f32": "single"}
 
 
@@ -146,12 +148,16 @@ def run_case(case: str, precision: str, iterations: int, solve_below: int) -> di
 
 
 def mfmg_case(case: str) -> dict:
-    """Day 0 and day 1 of the paper's model (small strain) with ``mf-mg`` on ``case``."""
+    """Day 0 and day 1 of the paper's model (small strain) with ``mf-mg`` on ``case``;
+    ``default``: the default model as ``tcallus run`` runs it (large strain, the direct
+    solver factorising on the host), for what ``--arch`` does to the main job."""
     from tcallus.config import Config
     from tcallus.healing.simulation import HealingSimulation
 
     keys = {"mechanics.kinematics": "small", "solver.name": "mf-mg"}
-    if case.startswith("2d-L"):
+    if case == "default":
+        keys = {}
+    elif case.startswith("2d-L"):
         keys["model.level"] = int(case[4:])
     else:
         keys.update({"model.dimension": 3, "model.voxel_size": float(case[3:])})
@@ -172,7 +178,8 @@ def mfmg_case(case: str) -> dict:
     store = getattr(solver, "_store", None)
     nbytes = (dev.nbytes if on_device else 0) + (store.nbytes if store is not None else 0)
     solver.close()
-    return {"case": f"mf-mg {case}", "precision": "f64", "unknowns": n, "build_s": build_s,
+    return {"case": "default" if case == "default" else f"mf-mg {case}", "precision": "f64",
+            "unknowns": n, "build_s": build_s,
             "day0_s": days[0][0], "day1_s": days[1][0], "day1_iterations": days[1][1],
             "vectors": "device" if on_device else "host",
             "bytes_per_unknown": nbytes / n}
@@ -216,7 +223,7 @@ def worker(args) -> None:
 def fmt(r: dict) -> str:
     if r.get("status") != "ok":
         return f"{r.get('arch', '?'):6s} {r['case']:7s} {r['precision']:4s} {r['status']}"
-    if r["case"].startswith("mf-mg"):
+    if r["case"].startswith("mf-mg") or r["case"] == "default":
         return (f"{r['arch']:6s} {r['case']:14s} {r['unknowns']:>9,d} {r['vectors']:>7s} "
                 f"{r['day0_s']:8.2f} {r['day1_s']:8.2f} {r['day1_iterations']:>6d} "
                 f"{r['bytes_per_unknown']:7.0f}")
@@ -237,7 +244,8 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=100)
     ap.add_argument("--solve-below", type=int, default=120_000,
                     help="solve the cases with fewer unknowns to the tolerance")
-    ap.add_argument("--mfmg-cases", nargs="*", default=["2d-L1", "2d-L2", "3d-1.5", "3d-1"],
+    ap.add_argument("--mfmg-cases", nargs="*",
+                    default=["default", "2d-L1", "2d-L2", "3d-1.5", "3d-1"],
                     choices=MFMG_CASES, help="healing days with mf-mg (none: skip the part)")
     ap.add_argument("--mfmg-min-left", type=float, default=30.0,
                     help="start an mf-mg case only with this many seconds of budget left")
