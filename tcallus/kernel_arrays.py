@@ -23,9 +23,10 @@ _NP_DTYPES = {v: k for k, v in _TI_DTYPES.items()}
 
 def kernel_array(shape, dtype=np.float64):
     """A zeroed array of ``shape`` for kernel arguments: numpy on the CPU, a Taichi
-    ndarray on a GPU backend."""
+    ndarray on a GPU backend (an empty one stays numpy there: Taichi makes no ndarray
+    of size 0, and an empty host argument copies nothing)."""
     dtype = np.dtype(dtype)
-    if on_cpu():
+    if on_cpu() or int(np.prod(shape, dtype=np.int64)) == 0:
         return np.zeros(shape, dtype=dtype)
     import taichi as ti
 
