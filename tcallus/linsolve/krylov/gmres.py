@@ -51,6 +51,39 @@ def _cgs(V: list, wv: np.ndarray, Hh: np.ndarray, k: int, passes: int) -> float:
     return float(np.sqrt(nrm2))
 
 
+def cycle_arrays(m: int, beta: float):
+    """(Hessenberg (m + 1) x m, Givens cosines, sines, rotated right-hand side g with
+    g[0] = beta) of a cycle of m Arnoldi steps."""
+    g = np.zeros(m + 1)
+    g[0] = beta
+    return np.zeros((m + 1, m)), np.zeros(m), np.zeros(m), g
+
+
+def givens_column(Hh: np.ndarray, cs: np.ndarray, sn: np.ndarray, g: np.ndarray, k: int,
+                  hn: float) -> None:
+    """Column k of the Hessenberg matrix (its subdiagonal ``hn``) rotated by the earlier
+    Givens rotations and its own (stored in cs[k], sn[k]), and applied to g, in place."""
+    for i in range(k):  # previous rotations on the new column
+        t = cs[i] * Hh[i, k] + sn[i] * Hh[i + 1, k]
+        Hh[i + 1, k] = -sn[i] * Hh[i, k] + cs[i] * Hh[i + 1, k]
+        Hh[i, k] = t
+    d = float(np.hypot(Hh[k, k], hn))
+    cs[k], sn[k] = (Hh[k, k] / d, hn / d) if d > 0 else (1.0, 0.0)
+    Hh[k, k] = d
+    g[k + 1] = -sn[k] * g[k]
+    g[k] = cs[k] * g[k]
+
+
+def least_squares(Hh: np.ndarray, g: np.ndarray, k: int, name: str) -> np.ndarray:
+    """y of the rotated k x k triangular system R y = g (a cycle's update); a singular or
+    non-finite R is a breakdown (:class:`SolverError` naming ``name``)."""
+    R = np.triu(Hh[:k, :k])
+    if not np.all(np.isfinite(R)) or np.any(np.diag(R) == 0.0):
+        raise SolverError(f"{name} broke down (the preconditioned operator is singular "
+                          "or not finite)")
+    return np.linalg.solve(R, g[:k])
+
+
 def gmres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
           weights: np.ndarray | None = None, x0: np.ndarray | None = None,
           rtol: float = 1e-10, atol: float = 0.0, restart: int = 30,
@@ -93,10 +126,7 @@ def gmres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
         m = min(restart, max_iterations - its)
         V = [r / beta]
         Z = []
-        Hh = np.zeros((m + 1, m))
-        cs, sn = np.zeros(m), np.zeros(m)
-        g = np.zeros(m + 1)
-        g[0] = beta
+        Hh, cs, sn, g = cycle_arrays(m, beta)
         k_done = 0
         for k in range(m):
             z = apply_M(V[k] / weights)
@@ -104,25 +134,13 @@ def gmres(apply_A: Operator, b: np.ndarray, *, apply_M: Operator | None = None,
                 Z.append(z)
             wv = weights * apply_A(z)
             hn = _mgs(V, wv, Hh, k) if orthogonalisation == "mgs" else _cgs(V, wv, Hh, k, passes)
-            for i in range(k):  # previous rotations on the new column
-                t = cs[i] * Hh[i, k] + sn[i] * Hh[i + 1, k]
-                Hh[i + 1, k] = -sn[i] * Hh[i, k] + cs[i] * Hh[i + 1, k]
-                Hh[i, k] = t
-            d = float(np.hypot(Hh[k, k], hn))
-            cs[k], sn[k] = (Hh[k, k] / d, hn / d) if d > 0 else (1.0, 0.0)
-            Hh[k, k] = d
-            g[k + 1] = -sn[k] * g[k]
-            g[k] = cs[k] * g[k]
+            givens_column(Hh, cs, sn, g, k, hn)
             its += 1
             k_done = k + 1
             if abs(g[k + 1]) <= inner_margin * target or hn == 0.0:
                 break
             V.append(wv / hn)
-        R = np.triu(Hh[:k_done, :k_done])
-        if not np.all(np.isfinite(R)) or np.any(np.diag(R) == 0.0):
-            raise SolverError(f"{name} broke down (the preconditioned operator is singular "
-                              "or not finite)")
-        y = np.linalg.solve(R, g[:k_done])
+        y = least_squares(Hh, g, k_done, name)
         if flexible:
             for zi, yi in zip(Z, y):
                 x += yi * zi

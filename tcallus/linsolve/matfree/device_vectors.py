@@ -111,25 +111,19 @@ def multi_dot(V: ARR, stride: ti.i32, rows: ti.i32, w: ARR, woff: ti.i32, count:
 
 
 @ti.kernel
-def subtract_rows(V: ARR, stride: ti.i32, rows: ti.i32, h: ARR, w: ARR, woff: ti.i32,
-                  count: ti.i32):
-    """w[woff + i] -= sum_k h[k] V[k stride + i], k < rows (i < count)."""
-    for i in range(count):
-        s = 0.0
-        for k in range(rows):
-            s += h[k] * V[k * stride + i]
-        w[woff + i] -= s
-
-
-@ti.kernel
 def combine_rows(V: ARR, stride: ti.i32, rows: ti.i32, y: ARR, dst: ARR, doff: ti.i32,
-                 count: ti.i32):
-    """dst[doff + i] = sum_k y[k] V[k stride + i], k < rows (i < count)."""
+                 count: ti.i32, keep: ti.f64, sign: ti.f64):
+    """dst[doff + i] = keep dst[doff + i] + sign sum_k y[k] V[k stride + i], k < rows
+    (i < count): the Gram-Schmidt subtraction (keep 1, sign -1) and the update's
+    combination of the basis (keep 0, sign 1). keep 0 does not read dst."""
     for i in range(count):
         s = 0.0
         for k in range(rows):
             s += y[k] * V[k * stride + i]
-        dst[doff + i] = s
+        if keep == 0.0:
+            dst[doff + i] = sign * s
+        else:
+            dst[doff + i] = keep * dst[doff + i] + sign * s
 
 
 @ti.kernel

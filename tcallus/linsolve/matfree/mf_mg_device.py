@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import taichi as ti
 
-from ..base import SolverError
+from ..krylov.gmres import cycle_arrays, givens_column, least_squares
 from ..multigrid import kernels as mgk
 from . import device_vectors as dv
 
@@ -206,10 +206,7 @@ class DeviceSolve:
         while beta > atol and beta != 0.0 and its < max_iterations:
             mm = min(m, max_iterations - its)
             dv.scaled_copy(V, 0, V, 0, n, 1.0 / beta)
-            Hh = np.zeros((mm + 1, mm))
-            cs, sn = np.zeros(mm), np.zeros(mm)
-            g = np.zeros(mm + 1)
-            g[0] = beta
+            Hh, cs, sn, g = cycle_arrays(mm, beta)
             k_done = 0
             for k in range(mm):
                 dv.block_scale(V, k * N, v["s"], 0, n_u, n, 1.0 / wu, 1.0 / wp)
@@ -222,35 +219,23 @@ class DeviceSolve:
                     # first cancelled more than 1 - 1/sqrt(2) of the norm (Daniel et al.)
                     dv.multi_dot(V, N, k + 1, V, wb, n, part, hbuf)
                     hk = hbuf.to_numpy()[:k + 1]
-                    dv.subtract_rows(V, N, k + 1, hbuf, V, wb, n)
+                    dv.combine_rows(V, N, k + 1, hbuf, V, wb, n, 1.0, -1.0)
                     Hh[:k + 1, k] += hk
                     nrm2 = dv.dot(V, wb, V, wb, n, part)
                     if p_ == 0 and not nrm2 < 0.5 * before:
                         break
                 hn = float(np.sqrt(max(nrm2, 0.0)))
-                for i in range(k):  # previous rotations on the new column
-                    t = cs[i] * Hh[i, k] + sn[i] * Hh[i + 1, k]
-                    Hh[i + 1, k] = -sn[i] * Hh[i, k] + cs[i] * Hh[i + 1, k]
-                    Hh[i, k] = t
-                d = float(np.hypot(Hh[k, k], hn))
-                cs[k], sn[k] = (Hh[k, k] / d, hn / d) if d > 0 else (1.0, 0.0)
-                Hh[k, k] = d
-                g[k + 1] = -sn[k] * g[k]
-                g[k] = cs[k] * g[k]
+                givens_column(Hh, cs, sn, g, k, hn)
                 its += 1
                 k_done = k + 1
                 if abs(g[k + 1]) <= INNER_MARGIN * atol or hn == 0.0:
                     break
                 dv.scaled_copy(V, (k + 1) * N, V, (k + 1) * N, n, 1.0 / hn)
-            R = np.triu(Hh[:k_done, :k_done])
-            if not np.all(np.isfinite(R)) or np.any(np.diag(R) == 0.0):
-                raise SolverError("mf-mg (device) GMRES broke down (the preconditioned "
-                                  "operator is singular or not finite)")
-            y = np.linalg.solve(R, g[:k_done])
+            y = least_squares(Hh, g, k_done, "mf-mg (device) GMRES")
             ye = np.zeros(self.m + 2)
             ye[:k_done] = y
             hbuf.from_numpy(ye)
-            dv.combine_rows(V, N, k_done, hbuf, v["t2"], 0, n)
+            dv.combine_rows(V, N, k_done, hbuf, v["t2"], 0, n, 0.0, 1.0)
             dv.block_scale(v["t2"], 0, v["s"], 0, n_u, n, 1.0 / wu, 1.0 / wp)
             self.precondition(mg, v["s"], v["z"])
             dv.axpy(v["x"], 0, 1.0, v["z"], 0, n)
