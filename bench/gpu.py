@@ -57,7 +57,7 @@ if str(_ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 CASES = ("2d-L2", "2d-L3", "2d-L4", "3d-8", "3d-16", "3d-32")
-MFMG_CASES = ("2d-L0", "2d-L1", "2d-L2", "2d-L3", "3d-2", "3d-1.5", "3d-1", "3d-0.5",
+MFMG_CASES = ("2d-L0", "2d-L1", "2d-L2", "2d-L3", "3d-3", "3d-2", "3d-1.5", "3d-1", "3d-0.5",
               "default")
 PRECISIONS = {"f64": "double", "f32": "single"}
 

@@ -58,6 +58,18 @@ def test_gpu_bench_case_on_the_cpu():
 
 
 @pytest.mark.slow
+def test_gpu_bench_healing_day_rows():
+    """bench/gpu.py's healing-day rows: day 0 and day 1 of mf-mg on the 3D callus, the
+    vectors' place (the host on the CPU backend), and the table line."""
+    from bench import gpu
+
+    row = gpu.mfmg_case("3d-3")
+    assert row["unknowns"] > 0 and row["day1_s"] > 0 and row["day1_iterations"] > 0
+    assert row["vectors"] == "host"
+    assert "mf-mg 3d-3" in gpu.fmt({**row, "status": "ok", "arch": "cpu"})
+
+
+@pytest.mark.slow
 def test_transfer_counter_sees_launches_host_arrays_and_copies():
     """bench/transfers.py: a 3D day (3 mm, direct) is counted: kernel launches, numpy
     arrays passed to kernels with their bytes, and explicit ndarray copies; nothing is
@@ -73,12 +85,15 @@ def test_transfer_counter_sees_launches_host_arrays_and_copies():
     import taichi as ti
 
     counter.reset()
-    ti.ndarray(ti.f64, 4).from_numpy(np.zeros(4))  # off: not counted
+    ti.ndarray(ti.f64, 100).from_numpy(np.zeros(100))  # off: not counted
     assert counter.copies["to_device"] == 0
     counter.on = True
-    ti.ndarray(ti.f64, 4).from_numpy(np.zeros(4))
+    ti.ndarray(ti.f64, 100).from_numpy(np.zeros(100))
+    ti.ndarray(ti.f64, 4).to_numpy()  # <= 64 entries: a scalar read, not a vector copy
     counter.on = False
-    assert counter.copies["to_device"] == 1 and counter.copy_bytes["to_device"] == 32
+    assert counter.copies["to_device"] == 1 and counter.copy_bytes["to_device"] == 800
+    assert counter.copies["to_host"] == 0 and counter.scalar_reads == 1
+    assert counter.launches == 0  # Taichi's own copy kernels are not counted as launches
 
 
 @pytest.mark.slow
