@@ -124,6 +124,9 @@ class LargeStrain(Formulation):
                    for name, shape in ELEMENT_ARRAYS.items()}
         self._nodal = [kernel_array(nn) for _ in range(5)]
         self._on_host = isinstance(self._nodal[0], np.ndarray)
+        #: on a device: the gather plans' (src, ptr), the gathers' outputs and the long
+        #: slots' (index, values) as device arrays, made once (keyed by plan / name)
+        self._dev: dict = {"plans": {}, "out": {}, "long": {}}
         gu, gp = system.dofs.element_dofs(g)
         act = g.active.ravel()
         self._gu = np.where(act[:, None], gu, -1)
@@ -331,7 +334,7 @@ class LargeStrain(Formulation):
         device copies made once elsewhere."""
         if self._on_host:
             return plan.src, plan.ptr
-        dev = self.__dict__.setdefault("_plan_dev", {})
+        dev = self._dev["plans"]
         got = dev.get(id(plan))
         if got is None:
             got = dev[id(plan)] = (kernel_array(plan.src.shape, np.int32),
@@ -345,7 +348,7 @@ class LargeStrain(Formulation):
         factorisation's step system keeps its own), device arrays kept per name."""
         if self._on_host:
             return tuple(np.empty(size) for _, size in named)
-        dev = self.__dict__.setdefault("_out_dev", {})
+        dev = self._dev["out"]
         for name, size in named:
             if name not in dev:
                 dev[name] = kernel_array(size)
@@ -361,7 +364,7 @@ class LargeStrain(Formulation):
         if self._on_host:
             plan.fix_long(values, out, add)
         elif plan.long_slots.size:
-            idx = self.__dict__.setdefault("_long_dev", {})
+            idx = self._dev["long"]
             got = idx.get(id(plan))
             if got is None:
                 got = idx[id(plan)] = (kernel_array(plan.long_src.shape, np.int32),
