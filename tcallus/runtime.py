@@ -60,7 +60,7 @@ def probe(arch: str, timeout: float = 120.0) -> bool:
     got = [ln.split()[1] for ln in r.stdout.splitlines() if ln.startswith("ARCH ")]
     return r.returncode == 0 and got == [arch]
 _state: dict = {"arch": None, "threads": None, "actual": None, "generation": 0,
-                "emulate": False}
+                "emulate": False, "emulate_asked": False}
 #: the environment variable that makes a CPU run take a GPU backend's code paths
 #: (:func:`init`'s ``emulate_device``)
 EMULATE_ENV = "TCALLUS_EMULATE_DEVICE"
@@ -109,7 +109,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False,
         emulate_device = os.environ.get(EMULATE_ENV, "") not in ("", "0")
     emulate_device = bool(emulate_device)
     if (_state["arch"] == arch and _state["threads"] == threads
-            and _state["emulate"] == emulate_device):
+            and _state["emulate_asked"] == emulate_device):
         return arch
     # a GPU backend is tried in a subprocess first (an absent driver may crash the
     # process); a named one that is not here is refused before anything runs
@@ -140,7 +140,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False,
     log.debug(banner.getvalue().strip())
     actual = _arch_in_use()
     _state.update(arch=arch, threads=threads, actual=actual, generation=_state["generation"] + 1,
-                  emulate=emulate_device and actual == "cpu")
+                  emulate=emulate_device and actual == "cpu", emulate_asked=emulate_device)
     if arch == "gpu" and actual == "cpu":
         log.warning("--arch gpu: no GPU device or driver here; Taichi runs on the CPU")
     log.info("taichi initialised: arch=%s (asked for %s) threads=%s%s", actual, arch, threads,

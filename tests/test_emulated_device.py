@@ -111,6 +111,21 @@ def test_emulation_switches_the_paths(emulated):
     assert runtime.on_cpu() and not runtime.emulating_device()
 
 
+def test_repeated_init_with_the_emulation_asked_on_a_gpu_is_a_no_op(monkeypatch):
+    """On a GPU backend the emulation is off whatever was asked; calling init again with
+    the same arguments (the env var set on a GPU machine) must not restart Taichi (a
+    restart invalidates what the first start made)."""
+    def no_probe(arch, timeout=120.0):
+        raise AssertionError("init started Taichi again")
+
+    monkeypatch.setattr(runtime, "probe", no_probe)
+    for k, v in {"arch": "cuda", "threads": None, "actual": "cuda", "emulate": False,
+                 "emulate_asked": True}.items():
+        monkeypatch.setitem(runtime._state, k, v)
+    assert runtime.init("cuda", emulate_device=True) == "cuda"
+    assert not runtime.emulating_device()
+
+
 def test_default_model_on_the_device_paths(emulated):
     """The default model (2D, large strain, direct solver: the preconditioner's solves in
     double through the Python substitution, the element kernel on ndarrays copied each
