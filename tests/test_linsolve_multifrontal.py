@@ -274,3 +274,15 @@ def test_multifrontal_factorises_a_3d_step_system():
     ref = spla.spsolve(system.matrix().tocsc(), b)
     assert np.linalg.norm(x - ref) / np.linalg.norm(ref) < 1e-10
     assert column_model(4, E=1.0, nu=0.3, k=1.0, h=1.0, sigma0=1.0).hints.shape == (2, 2, 5)
+
+
+def test_runs_split_where_the_front_own_unknowns_end():
+    """A child's run never straddles its parent's own / boundary split: the extend-add
+    writes a run into either the panel or the update block."""
+    from tcallus.linsolve.direct.multifrontal import _runs
+
+    m = np.array([2, 3, 4, 5, 6, 9, 10])
+    assert _runs(m) == [(0, 2, 5), (5, 9, 2)]
+    assert _runs(m, 5) == [(0, 2, 3), (3, 5, 2), (5, 9, 2)]
+    assert _runs(m, 9) == [(0, 2, 5), (5, 9, 2)]  # already a break there
+    assert _runs(np.zeros(0, dtype=int), 3) == []

@@ -88,3 +88,19 @@ def syrk_lower(a: np.ndarray, c0: int, n: int, g0: tuple[int, int], k: int,
     _dsyrk(b"L", b"N", ctypes.byref(ctypes.c_int(n)), ctypes.byref(ctypes.c_int(k)),
            ctypes.byref(ctypes.c_double(alpha)), _addr(a, *g0), ctypes.byref(lda),
            ctypes.byref(ctypes.c_double(beta)), _addr(a, c0, c0), ctypes.byref(lda))
+
+
+def syrk_into(c: np.ndarray, a: np.ndarray, g0: tuple[int, int], k: int,
+              alpha: float, beta: float) -> None:
+    """C := alpha G G^T + beta C (lower triangle): C the whole square array ``c``, G the
+    c.shape[0] x k block of ``a`` at ``g0``."""
+    _check(c)
+    _check(a)
+    n = c.shape[0]
+    if n == 0 or k == 0:
+        if n and beta != 1.0:
+            c *= beta
+        return
+    _dsyrk(b"L", b"N", ctypes.byref(ctypes.c_int(n)), ctypes.byref(ctypes.c_int(k)),
+           ctypes.byref(ctypes.c_double(alpha)), _addr(a, *g0), ctypes.byref(ctypes.c_int(a.shape[0])),
+           ctypes.byref(ctypes.c_double(beta)), _addr(c, 0, 0), ctypes.byref(ctypes.c_int(n)))

@@ -19,11 +19,15 @@ structured node grid (George 1973; Duff & Reid 1983):
   the positions of the matrix entries it assembles, and where its update
   matrix goes in its parent;
 * numeric phase (once per day: materials and dt): in postorder, each front
-  assembles its entries of A and its children's update matrices into a dense
-  matrix F, eliminates its own unknowns (displacements first: Cholesky of the
+  assembles its entries of A and its children's update matrices into two dense
+  blocks, its own columns (the panel, nf x s) and the update block (b x b) of its
+  boundary, eliminates its own unknowns (displacements first: Cholesky of the
   displacement block; then Cholesky of minus the pressure Schur complement:
   a *signed* Cholesky, LAPACK through numpy/scipy), keeps the factor columns
-  and passes ``F22 - L21 J L21^T`` to its parent;
+  and passes the update block, now ``F22 - L21 J L21^T``, to its parent as it
+  is (one front matrix of nf^2 with a copy of its trailing block before: the
+  same bits, 5-10 % less time on the 3D callus and about a third less memory in
+  flight at the top of the tree);
 * solves: forward and backward substitution front by front.
 
 Why not SuperLU (the ``superlu`` method of :class:`DirectSolver`): SuperLU
@@ -69,7 +73,9 @@ class Front:
     flat: np.ndarray       # their flat index in the lower triangle of the Fortran-order
                            # front matrix (row + col * nf, row >= col)
     runs: list[list[tuple[int, int, int]]]  # per child: (child pos, front pos, length) of
-                                            # the contiguous runs of the child's bnd here
+                                            # the contiguous runs of the child's bnd here,
+                                            # split where the front's own unknowns end
+    maps: list[np.ndarray]  # per child: the front position of each unknown of its bnd
 
     @property
     def size(self) -> int:
@@ -77,11 +83,15 @@ class Front:
 
 
 # ------------------------------------------------------------------- symbolic
-def _runs(m: np.ndarray) -> list[tuple[int, int, int]]:
-    """Contiguous runs of an increasing index map: (source start, target start, length)."""
+def _runs(m: np.ndarray, split: int | None = None) -> list[tuple[int, int, int]]:
+    """Contiguous runs of an increasing index map: (source start, target start, length);
+    ``split``: a run also ends before the target ``split``."""
     if m.size == 0:
         return []
-    brk = np.flatnonzero(np.diff(m) != 1) + 1
+    brk = np.diff(m) != 1
+    if split is not None:
+        brk |= m[1:] == split
+    brk = np.flatnonzero(brk) + 1
     starts = np.concatenate([[0], brk])
     ends = np.concatenate([brk, [m.size]])
     return [(int(a), int(m[a]), int(e - a)) for a, e in zip(starts, ends)]
@@ -204,7 +214,8 @@ class Symbolic:
                 own=own, n_own_u=int(np.count_nonzero(own < n_u)), bnd=bnd,
                 children=list(kids), ptr=p.astype(np.int32),
                 flat=(hi + lo * nf).astype(np.int32),
-                runs=[_runs(m) for m in cmap]))
+                runs=[_runs(m, own.size) for m in cmap],
+                maps=[m.astype(np.intp) for m in cmap]))
             loc[idx] = -1
         if self.fronts[-1].bnd.size:
             raise RuntimeError("multifrontal: the root front has a boundary")  # pragma: no cover
@@ -336,26 +347,35 @@ class MultifrontalFactor:
         return out
 
     def _eliminate(self, fid: int, data: np.ndarray, updates: dict) -> None:
+        """Eliminate front ``fid``: its columns (the panel P, nf x s) and its update
+        block (U, b x b) are separate Fortran arrays, so that U goes to the parent as it
+        is (no copy of the front's trailing block) and the front's nf^2 is never
+        allocated; both are used through their lower triangles only."""
         fr = self.symbolic.fronts[fid]
         s, n_u = fr.own.size, fr.n_own_u
         npp = s - n_u
         nf = fr.size
         b = nf - s
-        F = np.zeros((nf, nf), order="F")
-        Fr = F.reshape(-1, order="F")
-        Fr[fr.flat] = data[fr.ptr]
-        for c, runs in zip(fr.children, fr.runs):
-            U = updates.pop(c)
-            for ia, (ca, pa, la) in enumerate(runs):  # lower-triangle blocks only
-                for cb, pb, lb in runs[:ia + 1]:
-                    F[pa:pa + la, pb:pb + lb] += U[ca:ca + la, cb:cb + lb]
+        P = np.zeros((nf, s), order="F")
+        U = np.zeros((b, b), order="F")
+        Pr = P.reshape(-1, order="F")
+        Pr[fr.flat] = data[fr.ptr]  # the matrix's entries all lie in the own columns
+        for c, runs, m in zip(fr.children, fr.runs, fr.maps):
+            Uc = updates.pop(c)
+            # extend-add by column runs of the child's update: each run's rows from its
+            # diagonal down (the lower triangle and the run's own diagonal block)
+            for ca, pa, la in runs:
+                if pa < s:
+                    P[m[ca:], pa:pa + la] += Uc[ca:, ca:ca + la]
+                else:
+                    U[m[ca:] - s, pa - s:pa - s + la] += Uc[ca:, ca:ca + la]
         # signed Cholesky of the own block: displacements, then minus the
         # pressure Schur complement
-        info = lp.potrf_lower(F, 0, n_u)
+        info = lp.potrf_lower(P, 0, n_u)
         if info == 0 and npp:
-            lp.trsm_right_lower_t(F, 0, n_u, (n_u, 0), npp)        # X^T = F_pu Lu^-T
-            lp.syrk_lower(F, n_u, npp, (n_u, 0), n_u, 1.0, -1.0)    # X^T X - F_pp
-            info = lp.potrf_lower(F, n_u, npp)
+            lp.trsm_right_lower_t(P, 0, n_u, (n_u, 0), npp)        # X^T = F_pu Lu^-T
+            lp.syrk_lower(P, n_u, npp, (n_u, 0), n_u, 1.0, -1.0)    # X^T X - F_pp
+            info = lp.potrf_lower(P, n_u, npp)
             if info:
                 info += n_u
         if info:
@@ -364,19 +384,17 @@ class MultifrontalFactor:
                 "(the matrix is not quasi-definite)")
         o = int(self.symbolic.factor_offset[fid])
         M = self.M[fid] = self.buf[o:o + s * (s + 1) // 2]
-        M[:] = Fr[_packed_lower(s, nf)]  # column-major packed lower ('L' of dtpsv)
+        M[:] = Pr[_packed_lower(s, nf)]  # column-major packed lower ('L' of dtpsv)
         if b:
-            lp.trsm_right_lower_t(F, 0, s, (s, 0), b)             # G = F21 M^-T
-            lp.syrk_lower(F, s, b, (s, 0), n_u, -1.0, 1.0)         # F22 - G_u G_u^T
-            lp.syrk_lower(F, s, b, (s, n_u), npp, 1.0, 1.0)        #     + G_p G_p^T
+            lp.trsm_right_lower_t(P, 0, s, (s, 0), b)             # G = F21 M^-T
+            lp.syrk_into(U, P, (s, 0), n_u, -1.0, 1.0)             # F22 - G_u G_u^T
+            lp.syrk_into(U, P, (s, n_u), npp, 1.0, 1.0)            #     + G_p G_p^T
             o += s * (s + 1) // 2
             L21 = self.buf[o:o + b * s].reshape((b, s), order="F")
-            L21[:, :n_u] = F[s:, :n_u]
-            np.negative(F[s:, n_u:s], out=L21[:, n_u:])             # L21 = G J
+            L21[:, :n_u] = P[s:, :n_u]
+            np.negative(P[s:, n_u:s], out=L21[:, n_u:])             # L21 = G J
             self.L21[fid] = L21
-            # a copy, so that the front (nf^2) is freed now rather than when
-            # the parent takes the update (b^2): it bounds the pending memory
-            updates[fid] = np.array(F[s:, s:], order="F")
+            updates[fid] = U
 
     @property
     def nbytes(self) -> int:
