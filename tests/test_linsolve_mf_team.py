@@ -58,6 +58,28 @@ def test_team_factor_is_bitwise_the_serial_one_and_solves_agree(callus, sym, pro
     assert all(p.poll() is not None for p in procs_)  # the workers have exited
 
 
+def test_threaded_top_fronts_agree_with_the_serial_factor(callus, sym, monkeypatch):
+    """Top fronts above THREADED_TOP_FLOPS run BLAS on the team's cores: the factor is the
+    serial one to round-off (not bit for bit) and solves as well; the small tree of the
+    default threshold has no such front (its bits are the serial ones, test above)."""
+    _, A, b = callus
+    serial = MultifrontalFactor(sym, A)
+    x_ref = serial.solve(b)
+    assert not SubtreeTeam.THREADED_TOP_FLOPS <= sym.flops.max()
+    monkeypatch.setattr(SubtreeTeam, "THREADED_TOP_FLOPS", 0.0)
+    team = SubtreeTeam(sym, 2)
+    try:
+        assert team.threaded_tops == set(team.tops) and team.tops
+        fac = MultifrontalFactor(sym, A, team=team)
+        scale = np.abs(serial.buf).max()
+        assert np.abs(fac.buf - serial.buf).max() <= 1e-12 * scale
+        x = fac.solve(b)
+        assert np.abs(x - x_ref).max() <= 1e-10 * np.abs(x_ref).max()
+        assert np.linalg.norm(A @ x - b) <= 1e-9 * np.linalg.norm(b)
+    finally:
+        team.close()
+
+
 def test_direct_solver_on_two_processes_matches_one(callus):
     system, A, b = callus
     one, two = DirectSolver(processes=1), DirectSolver(processes=2)

@@ -239,6 +239,14 @@ class SubtreeTeam:
     with 2 and 0.88 s with 8).
     """
 
+    #: a top front of at least this many flops of dense work is eliminated with BLAS on
+    #: n_procs threads (the workers wait meanwhile): on the 3D callus at 0.5 mm (the top
+    #: fronts 1.3 of its 2.9 Tflop) the tops took 31 s instead of 50 s, the factorisation
+    #: 72 s instead of 93 s. Multi-threaded BLAS sums in another order, so such a factor
+    #: agrees with the serial one to round-off instead of bit for bit; smaller trees (2D,
+    #: and the 3D callus at 1 mm and coarser, where no top front reaches it) keep the bits.
+    THREADED_TOP_FLOPS = 5e10
+
     def __init__(self, sym, n_procs: int, tasks_per_proc: int = 4):
         from .multifrontal import task_roots
 
@@ -252,6 +260,8 @@ class SubtreeTeam:
             cost[f] = sym.flops[f] + sum(cost[c] for c in fr.children)
         bins = _assign([float(cost[r]) for r in roots], n_procs)
         self.tops = sorted(tops)
+        #: top fronts eliminated with n_procs BLAS threads (:attr:`THREADED_TOP_FLOPS`)
+        self.threaded_tops = {f for f in self.tops if sym.flops[f] >= self.THREADED_TOP_FLOPS}
         ranges = [sorted((int(sym.first[roots[t]]), roots[t] + 1) for t in b) for b in bins]
         self.top_pos = np.concatenate(
             [np.arange(sym.own_start[f], sym.own_start[f] + sym.own_size[f]) for f in self.tops]
@@ -367,7 +377,7 @@ class SubtreeTeam:
 
     def factor(self, fac, data: np.ndarray) -> None:
         """Fill ``fac`` (its buffer is the shared one) with the factor of ``data``."""
-        from .multifrontal import FactorisationError
+        from .multifrontal import FactorisationError, blas_threads
 
         self.shared.arrays["data"][:] = data
         self._broadcast("factor")
@@ -391,8 +401,14 @@ class SubtreeTeam:
         upd = self.shared.arrays["upd"]
         for r, (o, b) in self.upd_off.items():
             updates[r] = upd[o:o + b * b].reshape((b, b), order="F").copy(order="F")
+        # the top fronts, one after the other while the workers wait; the large ones
+        # with BLAS on all the team's cores (their dense work is most of the time there)
         for f in self.tops:
-            fac._eliminate(f, data, updates)
+            if f in self.threaded_tops:
+                with blas_threads(self.n_procs):
+                    fac._eliminate(f, data, updates)
+            else:
+                fac._eliminate(f, data, updates)
         _views(fac, self.symbolic, fac.buf)
         if updates:
             raise RuntimeError("multifrontal team: update matrices left over")  # pragma: no cover

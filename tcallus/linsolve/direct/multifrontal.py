@@ -259,12 +259,17 @@ _controller = None
 
 def _blas_single_thread():
     """A context running BLAS single-threaded (threads come from the tree)."""
+    return blas_threads(1)
+
+
+def blas_threads(n: int):
+    """A context running BLAS on ``n`` threads."""
     global _controller
     from threadpoolctl import ThreadpoolController
 
     if _controller is None:
         _controller = ThreadpoolController()
-    return _controller.limit(limits=1, user_api="blas")
+    return _controller.limit(limits=int(n), user_api="blas")
 
 
 def task_roots(symbolic: Symbolic, n_tasks: int) -> tuple[list[int], list[int]]:
