@@ -14,7 +14,9 @@ subtrees of the nested-dissection tree to worker processes:
   factorisation (so the factor is bitwise the same), and the update matrix
   of each worker subtree's root comes back through shared memory; the main
   process takes a share of the subtrees itself, then eliminates the top
-  fronts;
+  fronts, those of at least :attr:`SubtreeTeam.THREADED_TOP_FLOPS` with BLAS on
+  all the team's cores (the 3D callus at 0.5 mm: its factor then agrees with the
+  serial one to round-off, not bit for bit);
 * forward solve: every process solves its subtrees; updates addressed to
   unknowns inside its subtree go straight into the vector, those addressed to
   the top fronts into its own shared delta vector, which the main process
