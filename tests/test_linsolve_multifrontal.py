@@ -286,3 +286,64 @@ def test_runs_split_where_the_front_own_unknowns_end():
     assert _runs(m, 5) == [(0, 2, 3), (3, 5, 2), (5, 9, 2)]
     assert _runs(m, 9) == [(0, 2, 5), (5, 9, 2)]  # already a break there
     assert _runs(np.zeros(0, dtype=int), 3) == []
+
+
+def _subtree_nodes(fronts, f):
+    nodes, kids = fronts[f]
+    return np.concatenate([nodes] + [_subtree_nodes(fronts, k) for k in kids])
+
+
+@pytest.mark.parametrize("shape", [(40, 30), (17, 15, 21)])
+def test_active_tree_covers_the_active_nodes_and_its_separators_separate(shape):
+    """box_tree_active on a quarter disc (2D) / quarter cylinder with a narrower end (3D):
+    every active node in exactly one front; fronts in postorder; the two subtrees under
+    each separator share no element (no two of their active nodes within one node step
+    along every axis), so eliminating them independently is exact."""
+    from tcallus.linsolve.direct.ordering import box_tree_active
+
+    grids = np.meshgrid(*[np.arange(n) for n in shape], indexing="ij")
+    r = np.hypot(grids[0], grids[1])
+    active = r <= shape[0] - 1
+    if len(shape) == 3:
+        active &= (r <= 0.5 * shape[0]) | (grids[2] < shape[2] // 2)
+    fronts = box_tree_active(active, leaf=20)
+    nodes = np.concatenate([f for f, _ in fronts])
+    act_nodes = np.flatnonzero(active.ravel())
+    mine = nodes[active.ravel()[nodes]]
+    assert np.array_equal(np.sort(mine), act_nodes)  # each active node once
+    coords = np.array(np.unravel_index(np.arange(active.size), shape)).T
+    for i, (_, kids) in enumerate(fronts):
+        assert all(k < i for k in kids)
+        if len(kids) == 2:
+            a, b = (_subtree_nodes(fronts, k) for k in kids)
+            a, b = a[active.ravel()[a]], b[active.ravel()[b]]
+            ca, cb = coords[a], coords[b]
+            # the two sides' active nodes never touch (a plane of nodes between them)
+            gap = np.abs(ca[:, None, :] - cb[None, :, :]).max(axis=2) if a.size * b.size < 4e6 \
+                else None
+            if gap is not None:
+                assert gap.min() >= 2
+
+
+def test_symbolic_takes_the_active_tree_where_it_saves_work(monkeypatch):
+    """On the 3D callus the active-node tree is kept only when it saves ACTIVE_TREE_GAIN
+    of the flops; forced (gain 0) its factor solves the step system as the box tree's."""
+    import scipy.sparse as sp_
+
+    from bench.common import random_voxel_model
+    from tcallus.linsolve.direct import multifrontal as mfm
+    from tcallus.linsolve.direct.solver import _hints
+
+    _, model = random_voxel_model(2.0)
+    system = model.step_system(0.05)
+    A = sp_.csr_matrix(system.matrix())
+    box = mfm.Symbolic(_hints(system), system.n_u, A)
+    assert box.tree == "box"  # at 2 mm the active tree is not cheaper (measured 1.02x)
+    monkeypatch.setattr(mfm, "ACTIVE_TREE_GAIN", -1.0)  # any tree that is not 2x dearer
+    act = mfm.Symbolic(_hints(system), system.n_u, A)
+    assert act.tree == "active"
+    assert act.flops.sum() <= 2.0 * box.flops.sum()
+    b = np.random.default_rng(3).standard_normal(A.shape[0])
+    xa, xb = mfm.MultifrontalFactor(act, A).solve(b), mfm.MultifrontalFactor(box, A).solve(b)
+    assert np.linalg.norm(A @ xa - b) <= 1e-9 * np.linalg.norm(b)
+    assert np.abs(xa - xb).max() <= 1e-8 * np.abs(xb).max()

@@ -54,7 +54,7 @@ import numpy as np
 from scipy.linalg import blas
 
 from . import _lapack as lp
-from .ordering import box_tree_nd, node_grid
+from .ordering import box_tree_active, box_tree_nd, node_grid
 
 log = logging.getLogger(__name__)
 
@@ -123,28 +123,24 @@ def _row_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return offs + np.arange(total)
 
 
-class Symbolic:
-    """The front tree of one (grid, dof map) and one matrix pattern."""
+#: the share of the dense work (flops) that the active-node tree
+#: (:func:`~.ordering.box_tree_active`) must save to replace the box tree: another tree
+#: is another order of the arithmetic (the factor's bits change) and, at the same work,
+#: more fronts cost more Python per front; measured ratios of active to box tree: 2D L0
+#: 0.92, L1 0.97, L2 1.00; 3D callus 2 mm 1.02, 1.5 mm 0.94, 1 mm 0.89, 0.75 mm 0.86,
+#: 0.5 mm 0.86
+ACTIVE_TREE_GAIN = 0.10
 
-    def __init__(self, hints, n_u: int, pattern, leaf: int = 48):
-        """``hints``: the step system's :class:`~tcallus.linsolve.base.GridHints`
-        (a 2-D or 3-D node grid); ``n_u``: the displacement unknowns, eliminated
-        first in each front; ``pattern``: the step matrix (CSR)."""
-        grid_shape = node_grid(hints)
-        n = pattern.shape[0]
-        indptr = pattern.indptr.astype(np.int64)
-        indices = pattern.indices.astype(np.int64)
-        self.n = n
-        self.n_u = n_u
-        # references, not copies: the step systems of one structure hand out the same pattern
-        # arrays every day, so matches() is mostly an identity check
-        self.indptr, self.indices = pattern.indptr, pattern.indices
 
-        boxes = box_tree_nd(grid_shape, leaf)
+class _TreePlan:
+    """One front tree's elimination: per front (postorder) its own unknowns (displacements
+    first, each part sorted), children and boundary, the elimination positions and the
+    dense work (flops) of each front."""
+
+    def __init__(self, boxes, comp: np.ndarray, n: int, n_u: int, indptr, indices):
         # the unknowns of each box's nodes; an unknown of several nodes (the
         # rigid-platen u_z) goes to the root so that every front touching it
         # passes it upwards
-        comp = hints.node_dofs
         count = np.bincount(comp[comp >= 0], minlength=n)
         shared = np.flatnonzero(count > 1)
         raw = []
@@ -155,6 +151,8 @@ class Symbolic:
                 d = d[count[d] == 1]
             raw.append(d)
         raw[-1] = np.concatenate([raw[-1], shared])
+        if raw[-1].size == 0:
+            raise ValueError("multifrontal: the tree's root front has no unknowns")
 
         # drop fronts without unknowns, handing their children to the parent
         keep_id: dict[int, int] = {}
@@ -181,6 +179,52 @@ class Symbolic:
             owns.append(d)
         if nxt != n or np.any(pos < 0):
             raise RuntimeError("multifrontal: the tree missed unknowns")  # pragma: no cover
+        order = np.argsort(pos)  # position -> unknown
+        bnds: list[np.ndarray] = []
+        for own, (_, kids) in zip(owns, fronts_src):
+            last = pos[own].max()
+            p = _row_positions(indptr, own)
+            # later unknowns coupled to the front, by elimination position
+            cand = pos[np.concatenate([indices[p]] + [bnds[c] for c in kids])]
+            bnds.append(order[np.unique(cand[cand > last])])
+        self.fronts_src, self.owns, self.pos, self.bnds = fronts_src, owns, pos, bnds
+        s_ = np.array([o.size for o in owns], dtype=float)
+        b_ = np.array([b.size for b in bnds], dtype=float)
+        self.flops = s_ ** 3 / 3 + s_ ** 2 * b_ + s_ * b_ ** 2  # dense elimination work
+
+
+class Symbolic:
+    """The front tree of one (grid, dof map) and one matrix pattern."""
+
+    def __init__(self, hints, n_u: int, pattern, leaf: int = 48):
+        """``hints``: the step system's :class:`~tcallus.linsolve.base.GridHints`
+        (a 2-D or 3-D node grid); ``n_u``: the displacement unknowns, eliminated
+        first in each front; ``pattern``: the step matrix (CSR)."""
+        grid_shape = node_grid(hints)
+        n = pattern.shape[0]
+        indptr = pattern.indptr.astype(np.int64)
+        indices = pattern.indices.astype(np.int64)
+        self.n = n
+        self.n_u = n_u
+        # references, not copies: the step systems of one structure hand out the same pattern
+        # arrays every day, so matches() is mostly an identity check
+        self.indptr, self.indices = pattern.indptr, pattern.indices
+
+        comp = hints.node_dofs
+        plan = _TreePlan(box_tree_nd(grid_shape, leaf), comp, n, n_u, indptr, indices)
+        self.tree = "box"
+        has_unknowns = (comp >= 0).any(axis=1).reshape(grid_shape)
+        if not has_unknowns.all():
+            # separators that follow the nodes with unknowns: kept where they save at
+            # least ACTIVE_TREE_GAIN of the dense work (the 3D callus from 1 mm down)
+            try:
+                alt = _TreePlan(box_tree_active(has_unknowns, leaf), comp, n, n_u, indptr,
+                                indices)
+            except ValueError:  # e.g. a root separator without unknowns: the box tree
+                alt = None
+            if alt is not None and alt.flops.sum() <= (1 - ACTIVE_TREE_GAIN) * plan.flops.sum():
+                plan, self.tree = alt, "active"
+        fronts_src, owns, pos, bnds = plan.fronts_src, plan.owns, plan.pos, plan.bnds
         self.pos = pos
 
         loc = np.full(n, -1, dtype=np.int64)
@@ -188,11 +232,8 @@ class Symbolic:
         row_count = np.diff(indptr)
         self.fronts: list[Front] = []
         for f, (own, kids) in enumerate(zip(owns, (k for _, k in fronts_src))):
-            last = pos[own].max()
             p = _row_positions(indptr, own)
-            # later unknowns coupled to the front, by elimination position
-            cand = pos[np.concatenate([indices[p]] + [self.fronts[c].bnd for c in kids])]
-            bnd = order[np.unique(cand[cand > last])]
+            bnd = bnds[f]
             idx = np.concatenate([own, bnd])
             nf = idx.size
             loc[idx] = np.arange(nf)
@@ -236,9 +277,7 @@ class Symbolic:
         for f, fr in enumerate(self.fronts):
             if fr.children:
                 self.first[f] = min(self.first[c] for c in fr.children)
-        s_ = np.array([f.own.size for f in self.fronts], dtype=float)
-        b_ = np.array([f.bnd.size for f in self.fronts], dtype=float)
-        self.flops = s_ ** 3 / 3 + s_ ** 2 * b_ + s_ * b_ ** 2  # dense elimination work per front
+        self.flops = plan.flops  # dense elimination work per front
 
     def matches(self, A) -> bool:
         if A.indptr is self.indptr and A.indices is self.indices:

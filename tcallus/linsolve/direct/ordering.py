@@ -7,6 +7,12 @@ O(n^(4/3))), and because the
 step matrix [[K, -Q], [-Q^T, -C]] is symmetric quasi-definite (K positive
 definite, C positive definite thanks to the stabilisation term) it can be
 factorised in this order without pivoting (Vanderbei 1995).
+
+Where only part of the grid's box holds unknowns (the 3D callus: a quarter cylinder,
+narrower beyond the callus, in its bounding box), :func:`box_tree_active` shrinks each
+box to its nodes with unknowns and cuts it by the plane with the fewest of them; the
+multifrontal analysis keeps that tree where it saves enough work
+(:data:`~tcallus.linsolve.direct.multifrontal.ACTIVE_TREE_GAIN`).
 """
 from __future__ import annotations
 
@@ -43,6 +49,78 @@ def box_tree_nd(shape, leaf: int):
         d = int(np.argmax(sizes))
         a, b = ranges[d]
         m = (a + b) // 2
+        lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
+        hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
+        kids = [build(lo), build(hi)]
+        sep = [r if k != d else (m, m + 1) for k, r in enumerate(ranges)]
+        fronts.append((flat(sep), [k for k in kids if k >= 0]))
+        return len(fronts) - 1
+
+    build([(0, n) for n in shape])
+    return fronts
+
+
+def box_tree_active(active: np.ndarray, leaf: int, balance: float = 0.4):
+    """Nested dissection of the nodes where ``active`` (a bool array of the node grid's
+    shape) holds, as a tree in the form of :func:`box_tree_nd` (fronts in postorder as
+    (flat node indices, child front ids)).
+
+    Each box is first shrunk to the bounding box of its active nodes; a box of at most
+    ``leaf`` active nodes (or under 3 nodes along every axis) is a leaf front; a larger
+    one is split by the plane of nodes, across any axis, with the fewest active nodes
+    among the planes that leave at least ``balance`` of the box's active nodes on each
+    side (the most balanced on a tie; the first axis on a tie of both). On a grid whose
+    active nodes fill only part of the box (the quarter cylinder of the 3D callus in its
+    bounding box) the separators follow the active region instead of the box: on the 3D
+    callus 11-14 % fewer flops at 1-0.5 mm. A box without active nodes makes no front;
+    inactive nodes outside every shrunk box belong to none.
+    """
+    act = np.asarray(active, dtype=bool)
+    shape = act.shape
+    nd = act.ndim
+    fronts: list[tuple[np.ndarray, list[int]]] = []
+
+    def flat(ranges) -> np.ndarray:
+        grids = np.meshgrid(*[np.arange(a, b) for a, b in ranges], indexing="ij")
+        return np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
+
+    def profile(sub, d):
+        return sub.sum(axis=tuple(k for k in range(nd) if k != d))
+
+    def build(ranges) -> int:
+        sub = act[tuple(slice(a, b) for a, b in ranges)]
+        total = int(sub.sum())
+        if total == 0:
+            return -1
+        shrunk = []
+        for d, (a, _) in enumerate(ranges):
+            nz = np.flatnonzero(profile(sub, d))
+            shrunk.append((a + int(nz[0]), a + int(nz[-1]) + 1))
+        ranges = shrunk
+        sub = act[tuple(slice(a, b) for a, b in ranges)]
+        sizes = [b - a for a, b in ranges]
+        if total <= leaf or all(n < 3 for n in sizes):
+            fronts.append((flat(ranges), []))
+            return len(fronts) - 1
+        best = None
+        for d in range(nd):
+            if sizes[d] < 3:
+                continue
+            prof = profile(sub, d)
+            above = total - np.cumsum(prof)
+            below = total - above - prof
+            planes = np.arange(1, sizes[d] - 1)
+            side = np.minimum(below[planes], above[planes])
+            ok = planes[side >= balance * total]
+            if ok.size == 0:  # nothing that balanced: the most balanced plane
+                ok = planes[[int(np.argmax(side))]]
+            for m in ok:
+                key = (int(prof[m]), abs(int(below[m]) - int(above[m])))
+                if best is None or key < best[0]:
+                    best = (key, d, int(m))
+        _, d, m = best
+        a, b = ranges[d]
+        m += a
         lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
         hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
         kids = [build(lo), build(hi)]
