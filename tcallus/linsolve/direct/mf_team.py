@@ -402,7 +402,8 @@ class SubtreeTeam:
             raise err
         upd = self.shared.arrays["upd"]
         for r, (o, b) in self.upd_off.items():
-            updates[r] = upd[o:o + b * b].reshape((b, b), order="F").copy(order="F")
+            # views: the shared area is written again only by the next factorisation
+            updates[r] = upd[o:o + b * b].reshape((b, b), order="F")
         # the top fronts, one after the other while the workers wait; the large ones
         # with BLAS on all the team's cores (their dense work is most of the time there)
         for f in self.tops:
