@@ -19,6 +19,24 @@ from __future__ import annotations
 import numpy as np
 
 
+def _flat_nodes(ranges, shape) -> np.ndarray:
+    """Flat node indices (C order over ``shape``) of the box ``ranges``."""
+    grids = np.meshgrid(*[np.arange(a, b) for a, b in ranges], indexing="ij")
+    return np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
+
+
+def _dissect(ranges, d: int, m: int, shape, build, fronts) -> int:
+    """Split the box ``ranges`` by the node plane m of axis d: both halves built first
+    (``build``), then the separator appended to ``fronts``; its front id."""
+    a, b = ranges[d]
+    lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
+    hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
+    kids = [build(lo), build(hi)]
+    sep = [r if k != d else (m, m + 1) for k, r in enumerate(ranges)]
+    fronts.append((_flat_nodes(sep, shape), [k for k in kids if k >= 0]))
+    return len(fronts) - 1
+
+
 def box_tree(n_i: int, n_j: int, leaf: int):
     """Geometric nested dissection of an n_i x n_j node grid as a tree
     (:func:`box_tree_nd` of the 2-D shape)."""
@@ -37,24 +55,13 @@ def box_tree_nd(shape, leaf: int):
     shape = tuple(int(n) for n in shape)
     fronts: list[tuple[np.ndarray, list[int]]] = []
 
-    def flat(ranges) -> np.ndarray:
-        grids = np.meshgrid(*[np.arange(a, b) for a, b in ranges], indexing="ij")
-        return np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
-
     def build(ranges) -> int:
         sizes = [b - a for a, b in ranges]
         if int(np.prod(sizes)) <= leaf or all(n < 3 for n in sizes):
-            fronts.append((flat(ranges), []))
+            fronts.append((_flat_nodes(ranges, shape), []))
             return len(fronts) - 1
         d = int(np.argmax(sizes))
-        a, b = ranges[d]
-        m = (a + b) // 2
-        lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
-        hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
-        kids = [build(lo), build(hi)]
-        sep = [r if k != d else (m, m + 1) for k, r in enumerate(ranges)]
-        fronts.append((flat(sep), [k for k in kids if k >= 0]))
-        return len(fronts) - 1
+        return _dissect(ranges, d, sum(ranges[d]) // 2, shape, build, fronts)
 
     build([(0, n) for n in shape])
     return fronts
@@ -80,10 +87,6 @@ def box_tree_active(active: np.ndarray, leaf: int, balance: float = 0.4):
     nd = act.ndim
     fronts: list[tuple[np.ndarray, list[int]]] = []
 
-    def flat(ranges) -> np.ndarray:
-        grids = np.meshgrid(*[np.arange(a, b) for a, b in ranges], indexing="ij")
-        return np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
-
     def profile(sub, d):
         return sub.sum(axis=tuple(k for k in range(nd) if k != d))
 
@@ -100,7 +103,7 @@ def box_tree_active(active: np.ndarray, leaf: int, balance: float = 0.4):
         sub = act[tuple(slice(a, b) for a, b in ranges)]
         sizes = [b - a for a, b in ranges]
         if total <= leaf or all(n < 3 for n in sizes):
-            fronts.append((flat(ranges), []))
+            fronts.append((_flat_nodes(ranges, shape), []))
             return len(fronts) - 1
         best = None
         for d in range(nd):
@@ -119,14 +122,7 @@ def box_tree_active(active: np.ndarray, leaf: int, balance: float = 0.4):
                 if best is None or key < best[0]:
                     best = (key, d, int(m))
         _, d, m = best
-        a, b = ranges[d]
-        m += a
-        lo = [r if k != d else (a, m) for k, r in enumerate(ranges)]
-        hi = [r if k != d else (m + 1, b) for k, r in enumerate(ranges)]
-        kids = [build(lo), build(hi)]
-        sep = [r if k != d else (m, m + 1) for k, r in enumerate(ranges)]
-        fronts.append((flat(sep), [k for k in kids if k >= 0]))
-        return len(fronts) - 1
+        return _dissect(ranges, d, ranges[d][0] + m, shape, build, fronts)
 
     build([(0, n) for n in shape])
     return fronts
