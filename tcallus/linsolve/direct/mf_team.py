@@ -246,7 +246,7 @@ class SubtreeTeam:
     #: fronts 1.3 of its 2.9 Tflop) the tops took 31 s instead of 50 s, the factorisation
     #: 72 s instead of 93 s. Multi-threaded BLAS sums in another order, so such a factor
     #: agrees with the serial one to round-off instead of bit for bit; smaller trees (2D,
-    #: and the 3D callus at 1 mm and coarser, where no top front reaches it) keep the bits.
+    #: and the 3D callus at 0.75 mm and coarser, where no top front reaches it) keep the bits.
     THREADED_TOP_FLOPS = 5e10
 
     def __init__(self, sym, n_procs: int, tasks_per_proc: int = 4):
