@@ -94,6 +94,27 @@ def test_direct_solver_on_two_processes_matches_one(callus):
         two.close()
 
 
+def test_a_factor_with_many_entries_solves_on_the_team(callus, monkeypatch):
+    """The solves go through the team from TEAM_SOLVE_MIN_UNKNOWNS unknowns or from
+    TEAM_SOLVE_MIN_FACTOR_ENTRIES factor entries (a 3D factor is dense for its size):
+    the small 2D callus solves in this process by default, on the team when its factor
+    counts as large; both give the same solution."""
+    system, A, b = callus
+    small, large = DirectSolver(processes=2), DirectSolver(processes=2)
+    monkeypatch.setattr(large, "TEAM_SOLVE_MIN_FACTOR_ENTRIES", 1)
+    try:
+        small.prepare(system, 0.05)
+        large.prepare(system, 0.05)
+        assert A.shape[0] < small.TEAM_SOLVE_MIN_UNKNOWNS
+        assert small._team is not None and small._mf.team is None
+        assert large._mf.team is large._team is not None
+        x1, x2 = small.solve(b), large.solve(b)
+        assert np.abs(x2 - x1).max() <= 1e-12 * np.abs(x1).max()
+    finally:
+        small.close()
+        large.close()
+
+
 def test_a_dead_worker_falls_back_to_one_process(callus, caplog):
     system, A, b = callus
     s = DirectSolver(processes=2)

@@ -83,6 +83,12 @@ class DirectSolver(LinearSolver):
     TEAM_MIN_UNKNOWNS = 20_000
     #: the solves go through the team from this many unknowns (L1: ~1.0x, L2: 1.3-1.4x)
     TEAM_SOLVE_MIN_UNKNOWNS = 50_000
+    #: ... or from this many factor entries: a solve streams the factor, and a 3D factor
+    #: is dense for its unknowns (the 3D callus at 1 mm: 42,686 unknowns, 34 M entries,
+    #: a solve 31-36 ms on the team against 41-48 ms compiled in this process, whose
+    #: float64 row-layout copy of the factor, 272 MB, is then not made either; 2D L1:
+    #: 4.2 M entries, 12 ms on the team against 9-10 ms compiled)
+    TEAM_SOLVE_MIN_FACTOR_ENTRIES = 10_000_000
     #: the solves of a factor held in this process below TEAM_SOLVE_MIN_UNKNOWNS by the
     #: compiled substitution in float64 (:mod:`.substitution`; CPU backend; it keeps a
     #: float64 row-layout copy of the factor) instead of the Python + BLAS front loop:
@@ -159,7 +165,7 @@ class DirectSolver(LinearSolver):
 
             try:
                 self._mf = MultifrontalFactor(self._symbolic, self._A, team=team)
-                if self._A.shape[0] < self.TEAM_SOLVE_MIN_UNKNOWNS:
+                if not self._team_solves():
                     self._mf.team = None  # solves in this process, on the shared factor
                 return
             except TeamError as exc:
@@ -168,6 +174,12 @@ class DirectSolver(LinearSolver):
                 self.close()
                 self._team_failed = True
         self._mf = MultifrontalFactor(self._symbolic, self._A, threads=1 if team else procs)
+
+    def _team_solves(self) -> bool:
+        """Whether the solves of a team's factor go through the team
+        (:attr:`TEAM_SOLVE_MIN_UNKNOWNS`, :attr:`TEAM_SOLVE_MIN_FACTOR_ENTRIES`)."""
+        return (self._A.shape[0] >= self.TEAM_SOLVE_MIN_UNKNOWNS
+                or self._symbolic.factor_entries >= self.TEAM_SOLVE_MIN_FACTOR_ENTRIES)
 
     def _team_for(self, symbolic, procs: int):
         """The worker-process team of this tree (started once), or None."""
